@@ -1,0 +1,43 @@
+# Developer entry points for ismpc_ros. Everything runs from the source tree
+# (PYTHONPATH=.); the package is never pip-installed into the venv.
+
+PYTHON ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+RUN := PYTHONPATH=$(CURDIR)$${PYTHONPATH:+:$$PYTHONPATH} $(VPY)
+
+.PHONY: venv demo test bench lint clean distclean
+
+venv: $(STAMP)
+
+# Create the venv only when it has no interpreter yet; an existing one is reused.
+$(VPY):
+	$(PYTHON) -m venv $(VENV)
+
+# Reinstall only when requirements.txt is newer than the last successful install.
+$(STAMP): requirements.txt | $(VPY)
+	$(VPY) -m pip install --quiet --upgrade pip
+	$(VPY) -m pip install --quiet -r requirements.txt
+	touch $@
+
+demo: venv
+	$(RUN) -m ismpc_ros simulate --robot hrp4 --duration 8 --push 97.5 -136.5 2.7 0.1 --out out/demo
+
+test: venv
+	$(RUN) -m pytest -q
+
+bench: venv
+	$(RUN) -m ismpc_ros bench
+
+lint: venv
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf build install log out .pytest_cache .ruff_cache .hypothesis
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
+	find . -path ./$(VENV) -prune -o -name "*.egg-info" -type d -prune -exec rm -rf {} +
+
+# Also drop the venv (the next `make venv` recreates it from requirements.txt).
+distclean: clean
+	rm -rf $(VENV)

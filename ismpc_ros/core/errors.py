@@ -1,0 +1,44 @@
+"""One exception root for the package, with subclasses that carry their evidence."""
+
+from __future__ import annotations
+
+
+class IsmpcError(Exception):
+    """Root of every error raised on purpose by ismpc_ros."""
+
+
+class ConfigError(IsmpcError, ValueError):
+    """A parameter is missing, of the wrong type or out of range.
+
+    Attributes:
+        key: the parameter name, as written in the params file.
+        value: the offending value (None when missing).
+        reason: what is wrong with it.
+
+    """
+
+    def __init__(self, key: str, value: object, reason: str) -> None:
+        self.key = key
+        self.value = value
+        self.reason = reason
+        super().__init__(f"parameter '{key}' = {value!r}: {reason}")
+
+
+class PlanError(IsmpcError, ValueError):
+    """A footstep plan is malformed (NaN, non-increasing timestamps, bad side...).
+
+    Attributes:
+        index: index of the offending footstep in the plan as given (None if global).
+        reason: what is wrong with it.
+
+    """
+
+    def __init__(self, reason: str, index: int | None = None) -> None:
+        self.index = index
+        self.reason = reason
+        where = f"footstep {index}: " if index is not None else ""
+        super().__init__(f"invalid footstep plan: {where}{reason}")
+
+
+class SolverError(IsmpcError):
+    """A QP backend is unknown or not installed."""

@@ -1,0 +1,120 @@
+"""Footstep plans: realized footsteps j = -1, 0 and candidate footsteps j = 1..N with timing.
+
+Each footstep j carries its position in the world frame (x, y), its side (+1 left, -1 right), its
+timestamp t_s^j (touch-down, start of double support) and the end of the double support of the
+step it starts, t_s^j + T_ds^j. Step j lasts from t_s^j to t_s^{j+1}. During the double support
+of step j the ZMP region slides from footstep j-1 to footstep j (eq. (1) of the paper).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import PlanError
+
+LEFT = 1
+RIGHT = -1
+
+
+def side_name(side: int) -> str:
+    """'left' or 'right' for a side sign."""
+    return "left" if side == LEFT else "right"
+
+
+@dataclass(frozen=True)
+class FootstepPlan:
+    """Footsteps j = -1, 0, 1, ..., N as arrays; row i holds footstep j = i - 1.
+
+    Attributes:
+        positions_in_world: shape (N + 2, 2), (x, y) of each footstep [m].
+        sides: shape (N + 2,), +1 left, -1 right.
+        landing_times_s: shape (N + 2,), timestamps t_s^j [s], strictly increasing.
+        ds_end_times_s: shape (N + 2,), end of double support t_s^j + T_ds^j [s].
+
+    """
+
+    positions_in_world: np.ndarray
+    sides: np.ndarray
+    landing_times_s: np.ndarray
+    ds_end_times_s: np.ndarray
+
+    @property
+    def num_candidates(self) -> int:
+        """Number N of candidate footsteps (j >= 1)."""
+        return int(self.landing_times_s.shape[0]) - 2
+
+    @property
+    def next_landing_time_s(self) -> float:
+        """t_s^1, the end of the current step [s] (infinite when no candidate is left)."""
+        return float(self.landing_times_s[2]) if self.num_candidates > 0 else float("inf")
+
+    def validate(self) -> FootstepPlan:
+        """Check shapes, finiteness, sides and timing; return self.
+
+        Raises:
+            PlanError: naming the offending footstep.
+
+        """
+        n = self.landing_times_s.shape[0]
+        if n < 2:
+            raise PlanError("a plan needs the two realized footsteps j = -1 and j = 0")
+        if self.positions_in_world.shape != (n, 2) or self.sides.shape != (n,) or (
+            self.ds_end_times_s.shape != (n,)
+        ):
+            raise PlanError("positions, sides and times must describe the same footsteps")
+        for i in range(n):
+            if not np.all(np.isfinite(self.positions_in_world[i])):
+                raise PlanError(f"position {self.positions_in_world[i].tolist()} is not finite",
+                                i - 1)
+            if not (np.isfinite(self.landing_times_s[i]) and np.isfinite(self.ds_end_times_s[i])):
+                raise PlanError("timestamp is not finite", i - 1)
+            if int(self.sides[i]) not in (LEFT, RIGHT):
+                raise PlanError(f"side {self.sides[i]!r} is neither +1 (left) nor -1 (right)",
+                                i - 1)
+            if i > 0 and not self.landing_times_s[i] > self.landing_times_s[i - 1]:
+                raise PlanError(
+                    f"timestamp {self.landing_times_s[i]:.6f} s does not follow "
+                    f"{self.landing_times_s[i - 1]:.6f} s (timestamps must increase)", i - 1)
+            if self.ds_end_times_s[i] < self.landing_times_s[i]:
+                raise PlanError("double support ends before the footstep lands", i - 1)
+            if i + 1 < n and self.ds_end_times_s[i] > self.landing_times_s[i + 1]:
+                raise PlanError("double support lasts beyond the next footstep", i - 1)
+        return self
+
+    def is_double_support(self, t_s: float) -> bool:
+        """True when t_s lies in the double support of the current step j = 0."""
+        return bool(t_s < self.ds_end_times_s[1])
+
+    def sliding_region_center(self, t_s: float | np.ndarray) -> np.ndarray:
+        """Center of the sliding ZMP region of eq. (1) at time(s) t_s, shape (..., 2)."""
+        t = np.asarray(t_s, dtype=float)
+        sigma = ramp_weights(t[..., None], self.landing_times_s[1:], self.ds_end_times_s[1:])
+        steps = np.diff(self.positions_in_world, axis=0)  # x^j - x^{j-1}, j = 0..N
+        return self.positions_in_world[0] + sigma @ steps
+
+
+def ramp_weights(t_s: np.ndarray, start_s: np.ndarray, end_s: np.ndarray) -> np.ndarray:
+    """The piecewise-linear sigmoid sigma(t, t_i, t_f) of eq. (2), broadcast over arrays."""
+    width = np.maximum(end_s - start_s, 1e-12)
+    return np.clip((t_s - start_s) / width, 0.0, 1.0)
+
+
+def make_plan(
+    positions_in_world: np.ndarray | list,
+    sides: np.ndarray | list,
+    landing_times_s: np.ndarray | list,
+    ds_end_times_s: np.ndarray | list,
+) -> FootstepPlan:
+    """Build and validate a plan from array-likes (rows j = -1, 0, 1, ...)."""
+    try:
+        plan = FootstepPlan(
+            positions_in_world=np.asarray(positions_in_world, dtype=float).reshape(-1, 2),
+            sides=np.asarray(sides, dtype=int),
+            landing_times_s=np.asarray(landing_times_s, dtype=float),
+            ds_end_times_s=np.asarray(ds_end_times_s, dtype=float),
+        )
+    except (TypeError, ValueError) as exc:
+        raise PlanError(f"cannot read the plan as numbers: {exc}") from None
+    return plan.validate()

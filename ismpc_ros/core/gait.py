@@ -1,0 +1,153 @@
+"""The walk's footstep schedule: realized footsteps, upcoming candidates and their timing.
+
+The schedule is the mutable state the control loop owns. Each tick it hands out an immutable
+:class:`~ismpc_ros.core.footsteps.FootstepPlan` window covering the control horizon plus a
+preview for the anticipative tail; it moves a candidate into the realized footsteps when it
+lands, and applies timing adaptations (the current step ends at a new time, later timestamps
+shift by the same amount).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from .candidate_generator import CandidateFootstep, VelocityFootstepGenerator
+from .config import RobotConfig
+from .errors import PlanError
+from .footsteps import LEFT, FootstepPlan
+
+#: landing happens at the first tick not earlier than the timestamp minus this [s]
+LANDING_TOLERANCE_S = 1e-9
+
+
+class GaitSchedule:
+    """Footsteps j = -1, 0 (realized) and j = 1.. (candidates) of a walk."""
+
+    def __init__(
+        self,
+        config: RobotConfig,
+        previous: CandidateFootstep,
+        support: CandidateFootstep,
+        generator: VelocityFootstepGenerator | None = None,
+    ) -> None:
+        self._config = config
+        self.previous = previous
+        self.support = support
+        #: actual touch-down time of the support foot (the DS ramp may be re-timed by STA) [s]
+        self.support_touchdown_time_s = support.landing_time_s
+        self.generator = generator
+        self._upcoming: list[CandidateFootstep] = []
+
+    @classmethod
+    def standing_start(
+        cls,
+        config: RobotConfig,
+        generator: VelocityFootstepGenerator | None = None,
+        start_time_s: float = 0.0,
+        first_support_side: int = LEFT,
+    ) -> GaitSchedule:
+        """A walk that starts at rest with the feet side by side at x = 0, around y = 0.
+
+        The plan reads as if the first support foot had just landed at `start_time_s`: its
+        double support ramp slides the ZMP region from the other foot to it. The CoM and the ZMP
+        start at the midpoint between the feet (which lies in the double-support hull), and the
+        first sample moves the ZMP into the sliding region.
+        """
+        half = 0.5 * config.foot_separation_m
+        support = CandidateFootstep(0.0, first_support_side * half, first_support_side,
+                                    start_time_s, start_time_s + config.double_support_duration_s)
+        previous = CandidateFootstep(0.0, -first_support_side * half, -first_support_side,
+                                     start_time_s - config.step_duration_s,
+                                     start_time_s - config.single_support_duration_s)
+        return cls(config, previous, support, generator)
+
+    # --- candidates ---------------------------------------------------------------------------
+    @property
+    def upcoming(self) -> tuple[CandidateFootstep, ...]:
+        """Candidate footsteps j = 1, 2, ... currently held."""
+        return tuple(self._upcoming)
+
+    def set_candidates(self, footsteps: Sequence[CandidateFootstep], keep_next: bool) -> None:
+        """Replace the candidates (for an external plan); optionally keep the current target.
+
+        Raises:
+            PlanError: timestamps do not increase after the support footstep.
+
+        """
+        kept = self._upcoming[:1] if keep_next and self._upcoming else []
+        new = list(kept)
+        for fs in footsteps:
+            last_time = new[-1].landing_time_s if new else self.support.landing_time_s
+            if fs.landing_time_s <= last_time:
+                if kept and fs.landing_time_s <= kept[0].landing_time_s:
+                    continue  # the external plan restates footsteps already committed
+                raise PlanError(
+                    f"timestamp {fs.landing_time_s:.6f} s does not follow {last_time:.6f} s")
+            new.append(fs)
+        self._upcoming = new
+
+    def regenerate_after_next(self) -> None:
+        """Drop candidates after the current swing target (j >= 2), e.g. on a new velocity."""
+        del self._upcoming[1:]
+
+    def _extend_until(self, until_s: float) -> None:
+        if self.generator is None:
+            return
+        last = self._upcoming[-1] if self._upcoming else self.support
+        while last.landing_time_s < until_s:
+            last = self.generator.following(last)
+            self._upcoming.append(last)
+
+    def window(self, t_s: float) -> FootstepPlan:
+        """The plan the controller sees at time t_s: realized footsteps and enough candidates."""
+        cfg = self._config
+        self._extend_until(t_s + cfg.horizon_s + cfg.tail_preview_s)
+        steps = [self.previous, self.support, *self._upcoming]
+        positions = np.array([[fs.x_m, fs.y_m] for fs in steps])
+        return FootstepPlan(
+            positions_in_world=positions,
+            sides=np.array([fs.side for fs in steps], dtype=int),
+            landing_times_s=np.array([fs.landing_time_s for fs in steps]),
+            ds_end_times_s=np.array([fs.ds_end_time_s for fs in steps]),
+        )
+
+    # --- events -------------------------------------------------------------------------------
+    def landing_due(self, t_s: float) -> bool:
+        """True when the next footstep's timestamp has been reached at t_s."""
+        return bool(self._upcoming) and (
+            t_s >= self._upcoming[0].landing_time_s - LANDING_TOLERANCE_S)
+
+    def land(self, x_m: float, y_m: float) -> CandidateFootstep:
+        """The swing foot touches down at (x_m, y_m): footstep j = 1 becomes j = 0."""
+        if not self._upcoming:
+            raise PlanError("no candidate footstep left to land")
+        landed = replace(self._upcoming.pop(0), x_m=float(x_m), y_m=float(y_m))
+        self.previous, self.support = self.support, landed
+        self.support_touchdown_time_s = landed.landing_time_s
+        return landed
+
+    def shift_next_landing(self, new_landing_time_s: float, in_double_support: bool) -> float:
+        """Set t_s^1 to a new time; later timestamps shift by the same amount.
+
+        In double support the current double support ramp is re-timed with it (the single
+        support duration of the current step is kept), which is the parametrization of the
+        paper's feasibility bounds (14)-(15). Returns the shift applied [s].
+        """
+        if not self._upcoming:
+            return 0.0
+        shift = float(new_landing_time_s) - self._upcoming[0].landing_time_s
+        if shift == 0.0:
+            return 0.0
+        self._upcoming = [
+            replace(fs, landing_time_s=fs.landing_time_s + shift,
+                    ds_end_time_s=fs.ds_end_time_s + shift)
+            for fs in self._upcoming
+        ]
+        if in_double_support:
+            self.support = replace(self.support,
+                                   landing_time_s=self.support.landing_time_s + shift,
+                                   ds_end_time_s=self.support.ds_end_time_s + shift)
+        return shift

@@ -1,0 +1,266 @@
+"""Closed-loop walking: the gait generator driving the LIP plant, with optional pushes.
+
+The loop owns the footstep schedule and the feet; each sampling instant it lands the swing foot
+when its timestamp is reached, lets an optional timing adapter (STA) move the next timestamp,
+runs IS-MPC, moves the swing foot toward the chosen footstep and integrates the plant under the
+first ZMP velocity and the external force. A run fails when a QP is infeasible or its solver
+fails, or when the CoM diverges from the ZMP.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from .candidate_generator import VelocityFootstepGenerator
+from .config import RobotConfig
+from .errors import ConfigError
+from .footsteps import FootstepPlan
+from .gait import GaitSchedule
+from .ismpc import IsMpc, MpcSolution
+from .lip import LipModel, divergent_component
+from .swing import SwingFoot
+
+
+@dataclass(frozen=True)
+class Push:
+    """A constant horizontal force (fx, fy) [N] on the CoM over [start_s, start_s + duration_s)."""
+
+    force_n: tuple[float, float]
+    start_s: float
+    duration_s: float
+
+    def __post_init__(self) -> None:
+        values = (*self.force_n, self.start_s, self.duration_s)
+        if not all(math.isfinite(v) for v in values):
+            raise ConfigError("push", values, "must be finite numbers")
+        if self.duration_s < 0.0 or self.start_s < 0.0:
+            raise ConfigError("push", values, "start and duration must be >= 0")
+
+    @property
+    def end_s(self) -> float:
+        """End of the push [s]."""
+        return self.start_s + self.duration_s
+
+
+@dataclass(frozen=True)
+class TimingContext:
+    """What a timing adapter sees besides the plan and the LIP state."""
+
+    in_double_support: bool
+    support_touchdown_time_s: float
+    swing_foot_position_in_world: np.ndarray  # (3,)
+    previous_target_in_world: np.ndarray | None  # x_f^{1|k-1}, (2,)
+
+
+@dataclass(frozen=True)
+class TimingDecision:
+    """A timing adapter's answer: the new t_s^1 (None: keep the candidate) and a report."""
+
+    landing_time_s: float | None
+    status: str
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+class TimingAdapter(Protocol):
+    """Something that may change the end of the current step before IS-MPC runs (STA)."""
+
+    def adapt(
+        self, t_s: float, plan: FootstepPlan, state: np.ndarray, context: TimingContext
+    ) -> TimingDecision:
+        """Decide the timestamp of the next footstep."""
+        ...
+
+
+@dataclass
+class SimulationResult:
+    """Everything a run produced: the per-tick records and how it ended."""
+
+    config: RobotConfig
+    ticks: list[dict[str, Any]]
+    fell: bool = False
+    failure_reason: str | None = None
+    failure_time_s: float | None = None
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def as_json(self) -> dict[str, Any]:
+        """The run.json document."""
+        return {
+            "parameters": self.config.as_dict(),
+            "settings": self.settings,
+            "fell": self.fell,
+            "failure": (
+                {"reason": self.failure_reason, "time_s": self.failure_time_s}
+                if self.fell else None
+            ),
+            "ticks": self.ticks,
+        }
+
+
+def _push_force(push: Push | None, t_s: float) -> np.ndarray:
+    if push is None or not (push.start_s <= t_s < push.end_s):
+        return np.zeros(2)
+    return np.asarray(push.force_n, dtype=float)
+
+
+def plant_step(
+    lip: LipModel, state: np.ndarray, zmp_velocity_mps: np.ndarray, t_s: float, dt_s: float,
+    push: Push | None,
+) -> np.ndarray:
+    """Integrate the plant over [t, t + dt), exactly, splitting at the push boundaries."""
+    cuts = [t_s]
+    if push is not None:
+        cuts += [b for b in (push.start_s, push.end_s) if t_s < b < t_s + dt_s]
+    cuts.append(t_s + dt_s)
+    for begin, end in zip(cuts[:-1], cuts[1:]):
+        state = lip.step(state, zmp_velocity_mps, end - begin,
+                         _push_force(push, 0.5 * (begin + end)))
+    return state
+
+
+class ClosedLoop:
+    """IS-MPC (with an optional timing adapter) walking the LIP plant."""
+
+    def __init__(
+        self,
+        config: RobotConfig,
+        velocity_mps: tuple[float, float] | None = None,
+        timing_adapter: TimingAdapter | None = None,
+        backend: str | None = None,
+    ) -> None:
+        self.config = config
+        self.lip = LipModel(config.eta, config.mass_kg)
+        self.generator = VelocityFootstepGenerator(config, velocity_mps)
+        self.schedule = GaitSchedule.standing_start(config, self.generator)
+        self.mpc = IsMpc(config, backend)
+        self.timing_adapter = timing_adapter
+        self.state = np.zeros((2, 3))  # CoM and ZMP at the midpoint between the feet, at rest
+        support = self.schedule.support
+        half = 0.5 * config.foot_separation_m
+        self.feet = {
+            support.side: np.array([support.x_m, support.y_m, 0.0]),
+            -support.side: np.array([0.0, -support.side * half, 0.0]),
+        }
+        self.swing = SwingFoot(self.feet[-support.side], config.swing_height_m)
+        self.last_solution: MpcSolution | None = None
+        self.tick = 0
+
+    @property
+    def time_s(self) -> float:
+        """Current time t_k = k delta [s]."""
+        return self.tick * self.config.sampling_time_s
+
+    def step(self, push: Push | None = None,
+             on_solution: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+        """Run one sampling interval; returns the tick record ("fell" set on failure)."""
+        cfg = self.config
+        t = self.time_s
+        record: dict[str, Any] = {"t": round(t, 9)}
+        if self.schedule.landing_due(t):
+            landed_side = self.schedule.upcoming[0].side
+            self.swing.land(self.swing.position[:2])
+            self.feet[landed_side] = self.swing.position.copy()
+            self.schedule.land(*self.swing.position[:2])
+            self.swing = SwingFoot(self.feet[-landed_side], cfg.swing_height_m)
+            record["landed"] = landed_side
+        plan = self.schedule.window(t)
+        candidate_next = plan.next_landing_time_s
+        in_ds = plan.is_double_support(t)
+        sta_started = time.perf_counter()
+        decision = None
+        if self.timing_adapter is not None:
+            context = TimingContext(
+                in_double_support=in_ds,
+                support_touchdown_time_s=self.schedule.support_touchdown_time_s,
+                swing_foot_position_in_world=self.swing.position.copy(),
+                previous_target_in_world=(
+                    None if self.last_solution is None
+                    else self.last_solution.footsteps_in_world[0].copy()),
+            )
+            decision = self.timing_adapter.adapt(t, plan, self.state, context)
+            if decision.landing_time_s is not None and decision.landing_time_s != candidate_next:
+                self.schedule.shift_next_landing(decision.landing_time_s, in_ds)
+                plan = self.schedule.window(t)
+        sta_time = time.perf_counter() - sta_started
+
+        solution = self.mpc.solve(t, plan, self.state)
+        xu = divergent_component(self.state, cfg.eta)
+        record.update({
+            "com": self.state[:, 0].tolist(),
+            "com_velocity": self.state[:, 1].tolist(),
+            "zmp": self.state[:, 2].tolist(),
+            "x_u": float(xu[0]),
+            "y_u": float(xu[1]),
+            "double_support": in_ds,
+            "previous_footstep": plan.positions_in_world[0].tolist(),
+            "support_footstep": plan.positions_in_world[1].tolist(),
+            "support_side": int(plan.sides[1]),
+            "support_ramp_s": [float(plan.landing_times_s[1]), float(plan.ds_end_times_s[1])],
+            "candidates": [
+                [float(p[0]), float(p[1]), int(s), float(ts), float(te)]
+                for p, s, ts, te in zip(plan.positions_in_world[2:], plan.sides[2:],
+                                        plan.landing_times_s[2:], plan.ds_end_times_s[2:])
+            ],
+            "candidate_next_landing_s": candidate_next,
+            "adapted_next_landing_s": plan.next_landing_time_s,
+            "swing_foot": self.swing.position.tolist(),
+            "qp_status": solution.status,
+            "qp_build_time_s": solution.build_time_s,
+            "qp_solve_time_s": solution.solve_time_s,
+            "num_footsteps_in_horizon": solution.num_footsteps_in_horizon,
+        })
+        if decision is not None:
+            record["sta_status"] = decision.status
+            record["sta_time_s"] = sta_time
+            record.update(decision.report)
+        if not solution.found:
+            record["fell"] = f"IS-MPC QP failed ({solution.status})"
+            return record
+        record["chosen_footsteps"] = (
+            solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)].tolist())
+        record["next_zmp"] = solution.zmp_trajectory_in_world[0].tolist()
+        self.last_solution = solution
+        if on_solution is not None:
+            on_solution(record)
+
+        self.swing.advance(t, t + cfg.sampling_time_s, float(plan.ds_end_times_s[1]),
+                           plan.next_landing_time_s, solution.footsteps_in_world[0])
+        self.state = plant_step(self.lip, self.state, solution.zmp_velocity_mps, t,
+                                cfg.sampling_time_s, push)
+        self.tick += 1
+        gap = np.abs(self.state[:, 0] - self.state[:, 2])
+        if np.max(gap) > cfg.divergence_threshold_m or not np.all(np.isfinite(self.state)):
+            record["fell"] = (f"CoM diverged from the ZMP by {np.max(gap):.3f} m "
+                              f"(> {cfg.divergence_threshold_m:g} m)")
+        return record
+
+
+def simulate(
+    config: RobotConfig,
+    duration_s: float,
+    velocity_mps: tuple[float, float] | None = None,
+    push: Push | None = None,
+    timing_adapter: TimingAdapter | None = None,
+    backend: str | None = None,
+    settings: dict[str, Any] | None = None,
+) -> SimulationResult:
+    """Walk for duration_s [s]; stop at the first failure."""
+    if not (math.isfinite(duration_s) and duration_s > 0.0):
+        raise ConfigError("duration", duration_s, "must be a positive number of seconds")
+    loop = ClosedLoop(config, velocity_mps, timing_adapter, backend)
+    result = SimulationResult(config=config, ticks=[], settings=dict(settings or {}))
+    num_ticks = int(round(duration_s / config.sampling_time_s))
+    for _ in range(num_ticks):
+        record = loop.step(push)
+        result.ticks.append(record)
+        if "fell" in record:
+            result.fell = True
+            result.failure_reason = record["fell"]
+            result.failure_time_s = record["t"]
+            break
+    return result

@@ -1,0 +1,74 @@
+"""Swing foot trajectories that follow the footstep chosen by IS-MPC.
+
+Horizontally the foot follows a cubic from its current position and velocity to the target
+footstep, reached with zero velocity at the landing time; vertically it rises to the lift height
+at mid-swing and comes down to the ground at landing. Whenever the target or the landing time
+changes, the cubic is re-anchored at the current swing state, so position and velocity stay
+continuous.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _cubic(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, duration_s: float, tau_s: float):
+    """Cubic from (p0, v0) at 0 to (p1, 0) at duration; position and velocity at tau."""
+    if duration_s <= 1e-9 or tau_s >= duration_s:
+        return p1.copy(), np.zeros_like(p1)
+    d = p1 - p0
+    a2 = (3.0 * d - 2.0 * v0 * duration_s) / duration_s**2
+    a3 = (-2.0 * d + v0 * duration_s) / duration_s**3
+    pos = p0 + v0 * tau_s + a2 * tau_s**2 + a3 * tau_s**3
+    vel = v0 + 2.0 * a2 * tau_s + 3.0 * a3 * tau_s**2
+    return pos, vel
+
+
+class SwingFoot:
+    """State of the swinging foot in the world frame (x, y, z) [m] and its velocity [m/s]."""
+
+    def __init__(self, position_in_world: np.ndarray, lift_height_m: float) -> None:
+        self.position = np.asarray(position_in_world, dtype=float).copy()
+        self.velocity = np.zeros(3)
+        self.lift_height_m = float(lift_height_m)
+
+    def advance(
+        self,
+        t_from_s: float,
+        t_to_s: float,
+        liftoff_time_s: float,
+        landing_time_s: float,
+        target_xy: np.ndarray,
+    ) -> None:
+        """Move the foot from t_from to t_to toward the target landing at landing_time."""
+        start = max(t_from_s, liftoff_time_s)
+        if t_to_s <= start:
+            return  # still in double support: the foot stays on the ground
+        if t_from_s >= landing_time_s:
+            self.position[:2] = target_xy
+            self.position[2] = 0.0
+            self.velocity[:] = 0.0
+            return
+        remaining = landing_time_s - start
+        tau = t_to_s - start
+        xy, vxy = _cubic(self.position[:2], self.velocity[:2], np.asarray(target_xy, float),
+                         remaining, tau)
+        mid = 0.5 * (liftoff_time_s + landing_time_s)
+        z0 = np.array([self.position[2]])
+        vz0 = np.array([self.velocity[2]])
+        if start < mid:
+            up_duration = mid - start
+            if tau <= up_duration:
+                z, vz = _cubic(z0, vz0, np.array([self.lift_height_m]), up_duration, tau)
+            else:
+                z, vz = _cubic(np.array([self.lift_height_m]), np.zeros(1), np.zeros(1),
+                               landing_time_s - mid, tau - up_duration)
+        else:
+            z, vz = _cubic(z0, vz0, np.zeros(1), remaining, tau)
+        self.position = np.array([xy[0], xy[1], z[0]])
+        self.velocity = np.array([vxy[0], vxy[1], vz[0]])
+
+    def land(self, target_xy: np.ndarray) -> None:
+        """Put the foot on the ground at the target."""
+        self.position = np.array([target_xy[0], target_xy[1], 0.0])
+        self.velocity = np.zeros(3)

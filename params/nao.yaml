@@ -1,0 +1,29 @@
+# NAO H25 V5: the parameters of Sect. VII of the paper (others as in Sect. V-A).
+# Read by `python -m ismpc_ros simulate --robot nao` and by every node (ROS 2 params format).
+/**:
+  ros__parameters:
+    robot_name: nao
+    mass_kg: 5.3
+    com_height_m: 0.245
+    gravity_mps2: 9.81
+    footprint_x_m: 0.05           # d_z,x
+    footprint_y_m: 0.05           # d_z,y
+    admissible_x_m: 0.16          # d_a,x
+    admissible_y_m: 0.05          # d_a,y
+    foot_separation_m: 0.1        # ell
+    sampling_time_s: 0.05         # delta
+    horizon_steps: 20             # C, T_c = 1 s
+    step_duration_s: 0.5
+    double_support_duration_s: 0.2
+    step_duration_min_s: 0.3
+    step_duration_max_s: 0.65
+    feasibility_margin_x_m: 0.005
+    feasibility_margin_y_m: 0.005
+    zmp_velocity_max_mps: 1.5
+    swing_velocity_max_mps: 1.0
+    footstep_weight: 10000.0
+    swing_height_m: 0.02
+    divergence_threshold_m: 0.2
+    walk_velocity_mps: [0.1, 0.0]
+    tail_preview_s: 3.0
+    qp_backend: daqp

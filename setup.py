@@ -1,0 +1,65 @@
+"""Setuptools script for the ``ismpc_ros`` ament_python package."""
+
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE_NAME = 'ismpc_ros'
+
+# Every executable installed to lib/ismpc_ros (what `ros2 run ismpc_ros <name>` finds).
+# Add new nodes here, one 'name = module:function' entry each.
+CONSOLE_SCRIPTS = [
+    'ismpc = ismpc_ros.cli:main',
+]
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def _files(pattern):
+    """Return the regular files matching ``pattern``, relative to this folder.
+
+    Globbing relative to the folder of this file keeps the result independent of
+    the working directory; a missing folder simply yields an empty list.
+    """
+    matches = sorted(glob(os.path.join(_HERE, pattern)))
+    return [os.path.relpath(path, _HERE) for path in matches if os.path.isfile(path)]
+
+
+def _data_files():
+    """Build the data_files list, skipping optional folders that hold no files."""
+    entries = [
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
+        ('share/' + PACKAGE_NAME, ['package.xml']),
+    ]
+    optional = [
+        ('share/' + PACKAGE_NAME + '/params', 'params/*.yaml'),
+        ('share/' + PACKAGE_NAME + '/launch', 'launch/*.py'),
+        ('share/' + PACKAGE_NAME + '/urdf', 'urdf/*'),
+    ]
+    for destination, pattern in optional:
+        files = _files(pattern)
+        if files:
+            entries.append((destination, files))
+    return entries
+
+
+setup(
+    name=PACKAGE_NAME,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=_data_files(),
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ismpc_ros developers',
+    maintainer_email='ismpc-ros@example.com',
+    description=(
+        'IS-MPC gait generation with feasibility-driven step timing adaptation '
+        'for humanoids (HRP-4, NAO)'
+    ),
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': CONSOLE_SCRIPTS,
+    },
+)
