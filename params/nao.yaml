@@ -25,5 +25,5 @@
     swing_height_m: 0.02
     divergence_threshold_m: 0.2
     walk_velocity_mps: [0.1, 0.0]
-    tail_preview_s: 3.0
+    tail_preview_s: 1.5
     qp_backend: daqp

@@ -40,6 +40,7 @@ class GaitSchedule:
         self.support_touchdown_time_s = support.landing_time_s
         self.generator = generator
         self._upcoming: list[CandidateFootstep] = []
+        self._plan: FootstepPlan | None = None  # cached window, dropped on every change
 
     @classmethod
     def standing_start(
@@ -88,30 +89,45 @@ class GaitSchedule:
                     f"timestamp {fs.landing_time_s:.6f} s does not follow {last_time:.6f} s")
             new.append(fs)
         self._upcoming = new
+        self._plan = None
 
     def regenerate_after_next(self) -> None:
         """Drop candidates after the current swing target (j >= 2), e.g. on a new velocity."""
         del self._upcoming[1:]
+        self._plan = None
 
     def _extend_until(self, until_s: float) -> None:
         if self.generator is None:
             return
         last = self._upcoming[-1] if self._upcoming else self.support
-        while last.landing_time_s < until_s:
+        if last.landing_time_s >= until_s:
+            return
+        # extend one step beyond what is needed so that windows change only once per step
+        while last.landing_time_s < until_s + self._config.step_duration_s:
             last = self.generator.following(last)
             self._upcoming.append(last)
+        self._plan = None
 
     def window(self, t_s: float) -> FootstepPlan:
-        """The plan the controller sees at time t_s: realized footsteps and enough candidates."""
+        """The plan the controller sees at time t_s: realized footsteps and enough candidates.
+
+        The same object is returned for as long as the schedule does not change, which lets
+        the controller cache what depends on the plan only.
+        """
         cfg = self._config
         self._extend_until(t_s + cfg.horizon_s + cfg.tail_preview_s)
-        steps = [self.previous, self.support, *self._upcoming]
-        positions = np.array([[fs.x_m, fs.y_m] for fs in steps])
+        if self._plan is None:
+            self._plan = self._make_plan()
+        return self._plan
+
+    def _make_plan(self) -> FootstepPlan:
+        table = np.array([(fs.x_m, fs.y_m, fs.side, fs.landing_time_s, fs.ds_end_time_s)
+                          for fs in (self.previous, self.support, *self._upcoming)])
         return FootstepPlan(
-            positions_in_world=positions,
-            sides=np.array([fs.side for fs in steps], dtype=int),
-            landing_times_s=np.array([fs.landing_time_s for fs in steps]),
-            ds_end_times_s=np.array([fs.ds_end_time_s for fs in steps]),
+            positions_in_world=table[:, :2],
+            sides=table[:, 2].astype(int),
+            landing_times_s=table[:, 3],
+            ds_end_times_s=table[:, 4],
         )
 
     # --- events -------------------------------------------------------------------------------
@@ -127,6 +143,11 @@ class GaitSchedule:
         landed = replace(self._upcoming.pop(0), x_m=float(x_m), y_m=float(y_m))
         self.previous, self.support = self.support, landed
         self.support_touchdown_time_s = landed.landing_time_s
+        self._plan = None
+        # extend now, so that the window changes once per step (at landing) and not again
+        # a few ticks later
+        self._extend_until(landed.landing_time_s + self._config.horizon_s
+                           + self._config.tail_preview_s + self._config.step_duration_s)
         return landed
 
     def shift_next_landing(self, new_landing_time_s: float, in_double_support: bool) -> float:
@@ -150,4 +171,5 @@ class GaitSchedule:
             self.support = replace(self.support,
                                    landing_time_s=self.support.landing_time_s + shift,
                                    ds_end_time_s=self.support.ds_end_time_s + shift)
+        self._plan = None
         return shift

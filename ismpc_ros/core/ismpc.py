@@ -6,48 +6,91 @@ constraint (1) with the sliding double-support region, the kinematic constraint 
 and the side sign in y), and the stability constraint (5) with the anticipative tail computed
 from the candidate footsteps beyond the horizon.
 
-Each tick's QP is written relative to the current ZMP, so that solvers work with small numbers
-wherever the robot is in the world. The constraint matrix is shared by both axes; it is built
-once and only its footstep block is refreshed each tick.
+Each tick's QP is local: the ZMP trajectory is written relative to the current ZMP and the
+footsteps relative to the support footstep x_f^0, so solvers work with small numbers wherever
+the robot is in the world. The constraint matrix is shared by both axes; it is built once and
+only its footstep block is refreshed each tick. What depends on the plan only (cost, kinematic
+bounds, tail sums) is cached with the plan, which the schedule hands out unchanged between
+landings.
 """
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass
+from bisect import bisect_left, bisect_right
+from typing import NamedTuple
 
 import numpy as np
 
 from .config import RobotConfig
 from .exp_integrals import ramp_tail_integral
-from .footsteps import FootstepPlan, ramp_weights
+from .footsteps import FootstepPlan
 from .qp_backends import INFINITE_BOUND, QpBackend, make_backend
 
 
-@dataclass(frozen=True)
-class AxisProblem:
-    """One axis' QP data: min 1/2 x'Hx + f'x, lower <= A x <= upper (row 0 an equality)."""
+class AxisProblem(NamedTuple):
+    """One axis' QP: min 1/2 x'Hx + f'x, lower <= A x <= upper (row 0 the stability equality).
+
+    x = (ZMP velocities [m/s], footstep positions relative to `footstep_origin_m` [m]); the
+    ZMP rows are relative to `zmp_origin_m`.
+    """
 
     f: np.ndarray
     a: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-    origin_m: float  # the current ZMP, origin of the relative coordinates
+    zmp_origin_m: float  # the current ZMP
+    footstep_origin_m: float  # the support footstep x_f^0
 
 
-@dataclass(frozen=True)
 class MpcSolution:
-    """Result of one IS-MPC iteration for both axes (columns x, y)."""
+    """Result of one IS-MPC iteration for both axes (columns x, y of every array)."""
 
-    found: bool
-    status: str
-    zmp_velocity_mps: np.ndarray  # (2,), first input to apply
-    footsteps_in_world: np.ndarray  # (F_max, 2), x_f^1.. (rows beyond F follow candidates)
-    num_footsteps_in_horizon: int  # F
-    zmp_trajectory_in_world: np.ndarray  # (C, 2) at t_{k+1}..t_{k+C}
-    zmp_velocities_mps: np.ndarray  # (C, 2)
-    build_time_s: float
-    solve_time_s: float
+    __slots__ = ("found", "status", "num_footsteps_in_horizon", "build_time_s", "solve_time_s",
+                 "_solutions", "_zmp_origin", "_footstep_origin", "_c", "_delta")
+
+    def __init__(self, found: bool, status: str, num_footsteps_in_horizon: int,
+                 solutions: tuple[np.ndarray, np.ndarray] | None,
+                 zmp_origin_m: tuple[float, float], footstep_origin_m: tuple[float, float],
+                 num_samples: int, delta_s: float, build_time_s: float,
+                 solve_time_s: float) -> None:
+        self.found = found
+        self.status = status
+        #: F, the number of footsteps landing inside the horizon
+        self.num_footsteps_in_horizon = num_footsteps_in_horizon
+        self.build_time_s = build_time_s
+        self.solve_time_s = solve_time_s
+        self._solutions = solutions
+        self._zmp_origin = zmp_origin_m
+        self._footstep_origin = footstep_origin_m
+        self._c = num_samples
+        self._delta = delta_s
+
+    @property
+    def zmp_velocity_mps(self) -> np.ndarray:
+        """First ZMP velocity (x, y) of the horizon, the input to apply [m/s]."""
+        sx, sy = self._solutions
+        return np.array([sx[0], sy[0]])
+
+    @property
+    def zmp_velocities_mps(self) -> np.ndarray:
+        """ZMP velocities over the horizon, shape (C, 2) [m/s]."""
+        sx, sy = self._solutions
+        return np.column_stack([sx[:self._c], sy[:self._c]])
+
+    @property
+    def footsteps_in_world(self) -> np.ndarray:
+        """Chosen footsteps x_f^1.., shape (F_max, 2) [m]; rows beyond F follow candidates."""
+        sx, sy = self._solutions
+        ox, oy = self._footstep_origin
+        return np.column_stack([sx[self._c:] + ox, sy[self._c:] + oy])
+
+    @property
+    def zmp_trajectory_in_world(self) -> np.ndarray:
+        """Planned ZMP at t_{k+1}..t_{k+C}, shape (C, 2) [m]."""
+        return np.asarray(self._zmp_origin) + self._delta * np.cumsum(
+            self.zmp_velocities_mps, axis=0)
 
 
 class IsMpc:
@@ -61,21 +104,27 @@ class IsMpc:
         delta = config.sampling_time_s
         self._c = c
         self._delta = delta
-        self._horizon_s = config.horizon_s
+        self.horizon_s = config.horizon_s
         #: sample instants t_{k+1}..t_{k+C} relative to t_k [s]
         self.sample_times_s = delta * np.arange(1, c + 1)
+        self._samples_column = self.sample_times_s[:, None]
         eta = self.eta
+        self._decay_horizon = math.exp(-eta * self.horizon_s)
         decay = np.exp(-eta * delta * np.arange(c))
         #: stability row: eta int_0^{T_c} e^{-eta tau} x_z = x_z^k (1 - e^{-eta T_c}) + b' Xdot
-        self.stability_row = decay * (1.0 - np.exp(-eta * delta)) / eta - delta * np.exp(
-            -eta * self._horizon_s)
+        self.stability_row = decay * (1.0 - math.exp(-eta * delta)) / eta - (
+            delta * self._decay_horizon)
+        self._half_zmp = 0.5 * np.array([[config.footprint_x_m], [config.footprint_y_m]])
+        self._half_kin = 0.5 * np.array([[config.admissible_x_m], [config.admissible_y_m]])
         self._capacity = 0
+        self._cache: _PlanCache | None = None
         self._build_structure(config.max_footsteps_in_horizon)
 
     # --- structure ----------------------------------------------------------------------------
     def _build_structure(self, max_footsteps: int) -> None:
         c, cfg = self._c, self.config
         self._capacity = max_footsteps
+        self._cache = None
         n = c + max_footsteps
         m = 1 + c + max_footsteps
         a = np.zeros((m, n))
@@ -85,6 +134,12 @@ class IsMpc:
         kin[np.arange(max_footsteps), np.arange(max_footsteps)] = 1.0
         kin[np.arange(1, max_footsteps), np.arange(max_footsteps - 1)] = -1.0
         self._a = a
+        #: the footstep block of the ZMP rows, refreshed each tick (minus the center weights)
+        self._a_footsteps = a[1:c + 1, c:]
+        # per-tick buffers (rows x, y); problems handed out are views valid until next build
+        self._lower = np.zeros((2, m))
+        self._upper = np.zeros((2, m))
+        self._sigma = np.zeros((c, max_footsteps + 2))
         self._hessian_diagonal = 2.0 * np.concatenate(
             [np.ones(c), np.full(max_footsteps, cfg.footstep_weight)])
         self._backends: list[QpBackend] = [
@@ -95,107 +150,184 @@ class IsMpc:
         """Number of footstep variables in the QP (an upper bound on F)."""
         return self._capacity
 
+    def anticipative_tail(self, t_s: float, plan: FootstepPlan) -> np.ndarray:
+        """c~ = eta int_{t+T_c}^inf e^{-eta(tau - t)} x~_z(tau) d tau, both axes (2,) [m].
+
+        The conjectured ZMP x~_z beyond the horizon is the center of the sliding region of the
+        candidate footsteps (the last one is held when the plan ends). Reference version; the
+        control loop uses the cached closed form of :class:`_PlanCache`.
+        """
+        starts = plan.landing_times_s[1:] - t_s
+        ends = plan.ds_end_times_s[1:] - t_s
+        ramps = ramp_tail_integral(self.eta, self.horizon_s, starts, ends)
+        increments = plan.positions_in_world[1:] - plan.positions_in_world[:-1]
+        return plan.positions_in_world[0] * self._decay_horizon + ramps @ increments
+
+    def _plan_cache(self, plan: FootstepPlan) -> _PlanCache:
+        cache = self._cache
+        if cache is None or cache.plan is not plan:
+            cache = self._cache = _PlanCache(plan, self)
+        return cache
+
     # --- one iteration ------------------------------------------------------------------------
     def build(
         self, t_s: float, plan: FootstepPlan, state: np.ndarray
     ) -> tuple[AxisProblem, AxisProblem, int]:
         """Build both axes' QPs at time t_s for the plan and the LIP state (2, 3).
 
-        Returns the x and y problems and F, the number of footsteps inside the horizon.
+        Returns the x and y problems and F, the number of footsteps inside the horizon. The
+        problems' arrays are buffers of this object, overwritten by the next call. This is the
+        hot path: every numpy call costs microseconds, so it makes few.
         """
-        cfg, c = self.config, self._c
-        starts = plan.landing_times_s[1:] - t_s  # ramps j = 0..N, relative to t_k
-        ends = plan.ds_end_times_s[1:] - t_s
-        num_candidates = plan.num_candidates
-        f_in = int(np.count_nonzero(starts[1:] < self._horizon_s - 1e-12))
+        c = self._c
+        horizon_end = t_s + self.horizon_s
+        cache = self._plan_cache(plan)
+        f_in = max(bisect_left(cache.landings, horizon_end - 1e-12) - 1, 0)
         if f_in > self._capacity:
             self._build_structure(f_in + 1)
-        cap = self._capacity
+            cache = self._plan_cache(plan)
 
-        sigma = ramp_weights(self.sample_times_s[:, None], starts[None, :], ends[None, :])
-        # footstep j (1..cap) weighs sigma_j - sigma_{j+1} in the region center
-        padded = np.zeros((c, cap + 2))
-        width = min(sigma.shape[1], cap + 2)
-        padded[:, :width] = sigma[:, :width]
-        weights = padded[:, 1:cap + 1] - padded[:, 2:cap + 2]
-        a = self._a
-        a[1:c + 1, c:] = -weights
+        # sigma_j at the samples (j = 0..cap+1) and the footstep block of the ZMP rows
+        block = cache.sigma_block
+        np.subtract(self._samples_column, cache.starts - t_s, out=block)
+        np.multiply(block, cache.inv_width, out=block)
+        np.minimum(block, 1.0, out=block)
+        np.maximum(block, 0.0, out=block)
+        sigma = self._sigma
+        np.subtract(sigma[:, 2:], sigma[:, 1:-1], out=self._a_footsteps)
 
-        positions = plan.positions_in_world
-        origin = state[:, 2].copy()  # current ZMP (x, y)
-        prev_rel = positions[0] - origin
-        support_rel = positions[1] - origin
-        # constant part of the center: x^{-1} (1 - sigma_0) + x^0 (sigma_0 - sigma_1)
-        center_const = (np.outer(1.0 - padded[:, 0], prev_rel)
-                        + np.outer(padded[:, 0] - padded[:, 1], support_rel))
+        ox, oy = float(state[0, 2]), float(state[1, 2])
+        (px0, py0), (px1, py1) = cache.realized
+        # region center relative to the ZMP, with footsteps relative to x_f^0:
+        # (x^{-1} - o)(1 - sigma_0) + (x^0 - o) sigma_0 + sum_j x'_j (sigma_j - sigma_{j+1})
+        lower, upper = self._lower, self._upper
+        zmp_lower = lower[:, 1:c + 1]
+        np.multiply(cache.increment_0, sigma[:, 0], out=zmp_lower)
+        zmp_lower += ((px0 - ox - self._half_zmp[0, 0],), (py0 - oy - self._half_zmp[1, 0],))
+        np.add(zmp_lower, cache.zmp_width, out=upper[:, 1:c + 1])
 
-        # anticipative tail from the candidate footsteps beyond T_c
-        ramps = ramp_tail_integral(self.eta, self._horizon_s, starts, ends)
-        tail = positions[0] * np.exp(-self.eta * self._horizon_s) + ramps @ np.diff(
-            positions, axis=0)
-        tail_rel = tail - origin * np.exp(-self.eta * self._horizon_s)
-        xu = state[:, 0] + state[:, 1] / self.eta
-        stability_rhs = xu - origin - tail_rel
+        tail_x, tail_y = cache.tail(t_s, horizon_end)
+        decay = self._decay_horizon
+        inv_eta = 1.0 / self.eta
+        lower[0, 0] = upper[0, 0] = (float(state[0, 0]) + float(state[0, 1]) * inv_eta - ox
+                                     - (tail_x - ox * decay))
+        lower[1, 0] = upper[1, 0] = (float(state[1, 0]) + float(state[1, 1]) * inv_eta - oy
+                                     - (tail_y - oy * decay))
 
-        # candidates (padded with the last one) relative to the origin
-        cand = np.empty((cap, 2))
-        take = min(num_candidates, cap)
-        cand[:take] = positions[2:2 + take]
-        cand[take:] = positions[1 + take] if take < cap else cand[:0].sum(axis=0)
-        cand_rel = cand - origin
+        kin = c + 1
+        lower[:, kin:] = cache.kin_lower
+        upper[:, kin:] = cache.kin_upper
+        if f_in < self._capacity:
+            lower[:, kin + f_in:] = -INFINITE_BOUND  # footsteps beyond the horizon are free
+            upper[:, kin + f_in:] = INFINITE_BOUND
 
-        used = np.zeros(cap, dtype=bool)
-        used[:f_in] = True
-        sides = np.zeros(cap)
-        sides[:take] = plan.sides[2:2 + take]
-        half_zmp = np.array([cfg.footprint_x_m, cfg.footprint_y_m]) / 2.0
-        half_kin = np.array([cfg.admissible_x_m, cfg.admissible_y_m]) / 2.0
-        problems = []
-        for axis in range(2):
-            lower = np.empty(1 + c + cap)
-            upper = np.empty(1 + c + cap)
-            lower[0] = upper[0] = stability_rhs[axis]
-            lower[1:c + 1] = center_const[:, axis] - half_zmp[axis]
-            upper[1:c + 1] = center_const[:, axis] + half_zmp[axis]
-            nominal = sides * cfg.foot_separation_m if axis == 1 else np.zeros(cap)
-            nominal[0] += support_rel[axis]
-            kin_lo = np.where(used, nominal - half_kin[axis], -INFINITE_BOUND)
-            kin_hi = np.where(used, nominal + half_kin[axis], INFINITE_BOUND)
-            lower[c + 1:] = kin_lo
-            upper[c + 1:] = kin_hi
-            f = np.concatenate([np.zeros(c), -2.0 * cfg.footstep_weight * cand_rel[:, axis]])
-            problems.append(AxisProblem(f, a, lower, upper, float(origin[axis])))
-        return problems[0], problems[1], f_in
+        f = cache.f
+        return (AxisProblem(f[0], self._a, lower[0], upper[0], ox, px1),
+                AxisProblem(f[1], self._a, lower[1], upper[1], oy, py1), f_in)
 
     def solve(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
         """Run one IS-MPC iteration at time t_s [s] for the LIP state (2, 3)."""
         started = time.perf_counter()
         px, py, f_in = self.build(t_s, plan, state)
         built = time.perf_counter()
-        c = self._c
-        velocities = np.zeros((c, 2))
-        footsteps = np.zeros((self._capacity, 2))
-        status = "optimal"
-        found = True
-        for axis, problem in enumerate((px, py)):
-            result = self._backends[axis].solve(problem.f, problem.a, problem.lower,
-                                                problem.upper)
-            if not result.found:
-                found = False
-                status = f"{'xy'[axis]}: {result.status}"
-                break
-            velocities[:, axis] = result.x[:c]
-            footsteps[:, axis] = result.x[c:] + problem.origin_m
+        rx = self._backends[0].solve(px.f, px.a, px.lower, px.upper)
+        ry = self._backends[1].solve(py.f, py.a, py.lower, py.upper) if rx.found else rx
         solved = time.perf_counter()
-        zmp = state[:, 2] + self._delta * np.cumsum(velocities, axis=0)
-        return MpcSolution(
-            found=found,
-            status=status,
-            zmp_velocity_mps=velocities[0].copy(),
-            footsteps_in_world=footsteps,
-            num_footsteps_in_horizon=f_in,
-            zmp_trajectory_in_world=zmp,
-            zmp_velocities_mps=velocities,
-            build_time_s=built - started,
-            solve_time_s=solved - built,
-        )
+        zmp_origin = (px.zmp_origin_m, py.zmp_origin_m)
+        footstep_origin = (px.footstep_origin_m, py.footstep_origin_m)
+        if not (rx.found and ry.found):
+            status = f"x: {rx.status}" if not rx.found else f"y: {ry.status}"
+            return MpcSolution(False, status, f_in, None, zmp_origin, footstep_origin, self._c,
+                               self._delta, built - started, solved - built)
+        return MpcSolution(True, "optimal", f_in, (rx.x, ry.x), zmp_origin, footstep_origin,
+                           self._c, self._delta, built - started, solved - built)
+
+
+class _PlanCache:
+    """What IS-MPC needs of a plan that does not change from tick to tick."""
+
+    def __init__(self, plan: FootstepPlan, mpc: IsMpc) -> None:
+        # small per-footstep quantities are computed on Python lists: for a dozen footsteps
+        # that is cheaper than numpy calls, and this runs at every landing
+        self.plan = plan
+        cap = mpc.max_footsteps
+        cfg = mpc.config
+        c = mpc._c
+        self.eta = mpc.eta
+        self.horizon_s = mpc.horizon_s
+        self._decay_horizon = mpc._decay_horizon
+        landings = self.landings = plan.landing_times_s[1:].tolist()  # ramps j = 0..N
+        ds_ends = self.ds_ends = plan.ds_end_times_s[1:].tolist()
+        self.t_ref = landings[0]
+        widths = self.widths = [max(e - s, 1e-12) for s, e in zip(landings, ds_ends)]
+        num_ramps = len(landings)
+        k = min(num_ramps, cap + 2)
+        self.starts = plan.landing_times_s[1:k + 1]
+        self.inv_width = np.array([1.0 / w for w in widths[:k]])
+        if k < cap + 2:
+            mpc._sigma[:, k:] = 0.0
+        self.sigma_block = mpc._sigma[:, :k]
+
+        pos = self.positions = plan.positions_in_world.tolist()
+        self.realized = (pos[0], pos[1])
+        self.increments = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(pos[:-1], pos[1:])]
+        hzx, hzy = mpc._half_zmp[0, 0], mpc._half_zmp[1, 0]
+        self.increment_0 = np.array([[self.increments[0][0]], [self.increments[0][1]]])
+        self.zmp_width = np.array([[2.0 * hzx], [2.0 * hzy]])
+
+        # kinematic bounds on x'_j - x'_{j-1} (x'_0 = 0): [side ell in y] -+ d_a / 2, and the
+        # linear cost -2 mu x_hat' of the footsteps (relative to x^0), padded with the last one
+        take = min(num_ramps - 1, cap)
+        hkx, hky = mpc._half_kin[0, 0], mpc._half_kin[1, 0]
+        ell = cfg.foot_separation_m
+        nominal_y = [s * ell for s in plan.sides[2:2 + take].tolist()] + [0.0] * (cap - take)
+        self.kin_lower = np.array([[-hkx] * cap, [v - hky for v in nominal_y]])
+        self.kin_upper = np.array([[hkx] * cap, [v + hky for v in nominal_y]])
+        x1, y1 = pos[1]
+        weight = -2.0 * cfg.footstep_weight
+        cand = [pos[2 + i] if i < take else pos[1 + take] for i in range(cap)]
+        zeros = [0.0] * c
+        self.f = np.array([zeros + [weight * (p[0] - x1) for p in cand],
+                           zeros + [weight * (p[1] - y1) for p in cand]])
+        self._suffix: dict[int, tuple[float, float]] = {}
+
+    def _tail_suffix(self, first: int) -> tuple[float, float]:
+        """sum_{j >= first} e^{-eta (s_j - t_ref)} K_j (x^j - x^{j-1}) for both axes.
+
+        K_j = (1 - e^{-eta w_j}) / (eta w_j) is what a ramp of width w_j wholly beyond the
+        horizon contributes, per unit of e^{-eta (s_j - t)}. Memoized per plan.
+        """
+        cached = self._suffix.get(first)
+        if cached is not None:
+            return cached
+        eta, t_ref = self.eta, self.t_ref
+        acc_x = acc_y = 0.0
+        for j in range(first, len(self.landings)):
+            w = self.widths[j]
+            weight = math.exp(-eta * (self.landings[j] - t_ref)) * (-math.expm1(-eta * w)
+                                                                    / (eta * w))
+            inc = self.increments[j]
+            acc_x += weight * inc[0]
+            acc_y += weight * inc[1]
+        self._suffix[first] = (acc_x, acc_y)
+        return acc_x, acc_y
+
+    def tail(self, t_s: float, horizon_end_s: float) -> tuple[float, float]:
+        """Anticipative tail c~ (world frame) at t_s, both axes."""
+        eta = self.eta
+        decay = self._decay_horizon
+        first_beyond = bisect_left(self.landings, horizon_end_s)  # ramps starting after T_c
+        complete = min(bisect_right(self.ds_ends, horizon_end_s), first_beyond)  # over by T_c
+        base = self.positions[complete]
+        tx, ty = decay * base[0], decay * base[1]
+        for j in range(complete, first_beyond):  # the ramp straddling T_c, if any
+            start = self.landings[j] - t_s
+            end = self.ds_ends[j] - t_s
+            g = (decay * (self.horizon_s - start + 1.0 / eta)
+                 - math.exp(-eta * end) / eta) / self.widths[j]
+            inc = self.increments[j]
+            tx += g * inc[0]
+            ty += g * inc[1]
+        scale = math.exp(eta * (t_s - self.t_ref))
+        sx, sy = self._tail_suffix(first_beyond)
+        return tx + scale * sx, ty + scale * sy

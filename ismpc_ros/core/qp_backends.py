@@ -7,8 +7,7 @@ where row 0 is an equality (lower == upper) and H is diagonal and fixed at const
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -20,8 +19,7 @@ INFINITE_BOUND = 1e30
 BACKENDS = ("daqp", "piqp", "quadprog", "qpsolvers-daqp")
 
 
-@dataclass(frozen=True)
-class QpResult:
+class QpResult(NamedTuple):
     """Outcome of one QP solve."""
 
     found: bool
@@ -68,16 +66,16 @@ class DaqpBackend:
         return True
 
     def solve(self, f, a, lower, upper) -> QpResult:
-        """Solve, updating the persistent workspace in place."""
+        """Solve, updating the persistent workspace in place (bounds within +-1e30)."""
         started = time.perf_counter()
-        upper = np.minimum(upper, INFINITE_BOUND)
-        lower = np.maximum(lower, -INFINITE_BOUND)
-        if self._model is None:
+        model = self._model
+        if model is None:
             if not self._setup(f, a, lower, upper):
                 return QpResult(False, None, "solver_error", time.perf_counter() - started)
+            model = self._model
         else:
-            self._model.update(f=f, A=a, bupper=upper, blower=lower)
-        x, _, exitflag, _ = self._model.solve()
+            model.update(f=f, A=a, bupper=upper, blower=lower)
+        x, _, exitflag, _ = model.solve()
         if exitflag <= 0:
             # an active set carried over from a very different problem can stall DAQP:
             # retry once from scratch before reporting a failure
@@ -86,7 +84,7 @@ class DaqpBackend:
                 x, _, exitflag, _ = self._model.solve()
         elapsed = time.perf_counter() - started
         if exitflag > 0:
-            return QpResult(True, np.array(x), "optimal", elapsed)
+            return QpResult(True, x, "optimal", elapsed)
         self._model = None
         status = "infeasible" if exitflag == -1 else "solver_error"
         return QpResult(False, None, status, elapsed)

@@ -1,0 +1,114 @@
+"""Benchmarks printed by ``python -m ismpc_ros bench``: per-tick cost of the controllers.
+
+Each figure comes from a receding-horizon closed loop walking the LIP plant, so the QPs are the
+ones the controller really meets (warm starts, footstep changes, landings). Machines are noisy:
+read the medians and the ratios between rows measured in the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .core.config import RobotConfig
+from .core.qp_backends import installed_backends
+from .core.simulation import ClosedLoop
+from .robots import load_robot
+
+MIN_TICKS = 1000
+
+
+def _stats_us(samples_s: list[float]) -> dict[str, float]:
+    values = np.asarray(samples_s) * 1e6
+    return {
+        "median_us": float(np.median(values)),
+        "p99_us": float(np.percentile(values, 99)),
+        "max_us": float(np.max(values)),
+    }
+
+
+def bench_ismpc(config: RobotConfig, backend: str, num_ticks: int) -> dict[str, Any]:
+    """Per-tick build and solve cost of IS-MPC (both axes) over a forward walk."""
+    loop = ClosedLoop(config, backend=backend)
+    build: list[float] = []
+    solve: list[float] = []
+    total: list[float] = []
+    failures = 0
+    for _ in range(num_ticks):
+        record = loop.step()
+        build.append(record["qp_build_time_s"])
+        solve.append(record["qp_solve_time_s"])
+        total.append(record["qp_build_time_s"] + record["qp_solve_time_s"])
+        if "fell" in record:
+            failures += 1
+            loop = ClosedLoop(config, backend=backend)
+    return {
+        "backend": backend,
+        "ticks": num_ticks,
+        "failures": failures,
+        "build": _stats_us(build),
+        "solve": _stats_us(solve),
+        "total": _stats_us(total),
+    }
+
+
+def run_bench(ticks: int = MIN_TICKS, robots: tuple[str, ...] = ("hrp4", "nao"),
+              backends: list[str] | None = None) -> dict[str, Any]:
+    """Run every benchmark and return the figures as a JSON-able document."""
+    ticks = max(int(ticks), MIN_TICKS)
+    names = backends or installed_backends()
+    report: dict[str, Any] = {
+        "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "ismpc": {},
+    }
+    for robot in robots:
+        config = load_robot(robot)
+        rows = [bench_ismpc(config, name, ticks) for name in names]
+        report["ismpc"][robot] = {
+            "sampling_time_s": config.sampling_time_s,
+            "horizon_steps": config.horizon_steps,
+            "package_backend": config.qp_backend,
+            "rows": rows,
+        }
+    return report
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """Human-readable tables of a bench report."""
+    lines = []
+    for robot, entry in report["ismpc"].items():
+        lines.append(
+            f"IS-MPC per tick, both axes, {robot} (delta {entry['sampling_time_s']:g} s, "
+            f"C = {entry['horizon_steps']}); package backend: {entry['package_backend']}")
+        lines.append(f"  {'backend':<16}{'build med':>11}{'build p99':>11}{'solve med':>11}"
+                     f"{'solve p99':>11}{'total med':>11}{'total p99':>11}{'ratio':>8}")
+        base = next((r for r in entry["rows"] if r["backend"] == entry["package_backend"]),
+                    entry["rows"][0])
+        for row in entry["rows"]:
+            ratio = row["total"]["median_us"] / base["total"]["median_us"]
+            mark = " *" if row["backend"] == entry["package_backend"] else ""
+            lines.append(
+                f"  {row['backend'] + mark:<16}"
+                f"{row['build']['median_us']:>9.1f}us{row['build']['p99_us']:>9.1f}us"
+                f"{row['solve']['median_us']:>9.1f}us{row['solve']['p99_us']:>9.1f}us"
+                f"{row['total']['median_us']:>9.1f}us{row['total']['p99_us']:>9.1f}us"
+                f"{ratio:>7.1f}x" + (f"  ({row['failures']} failures)" if row["failures"] else ""))
+        lines.append(f"  ({base['ticks']} receding-horizon ticks per row; ratio = total median "
+                     f"over the package backend's; * = package backend)")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(ticks: int, json_out: str | None) -> int:
+    """Entry point of ``python -m ismpc_ros bench``."""
+    report = run_bench(ticks)
+    print(format_report(report))
+    if json_out:
+        Path(json_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_out).write_text(json.dumps(report, indent=2))
+        print(f"wrote {json_out}")
+    return 0

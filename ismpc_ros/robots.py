@@ -1,0 +1,40 @@
+"""Where the robots' params files live, from the source tree or an installed package."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .core.config import RobotConfig, load_config
+from .core.errors import ConfigError
+
+
+def params_directory() -> Path:
+    """The folder holding ``<robot>.yaml``: ``params/`` of the source tree or share/ismpc_ros."""
+    source = Path(__file__).resolve().parent.parent / "params"
+    if source.is_dir():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("ismpc_ros")) / "params"
+    except Exception:  # noqa: BLE001 - ament index missing or package not installed
+        return source
+
+
+def known_robots() -> list[str]:
+    """Robot names with a params file."""
+    return sorted(p.stem for p in params_directory().glob("*.yaml"))
+
+
+def load_robot(robot: str) -> RobotConfig:
+    """Load and validate ``params/<robot>.yaml``.
+
+    Raises:
+        ConfigError: unknown robot (naming the known ones) or invalid file.
+
+    """
+    path = params_directory() / f"{robot}.yaml"
+    if not path.is_file():
+        raise ConfigError("robot", robot,
+                          f"unknown robot (known: {', '.join(known_robots()) or 'none'})")
+    return load_config(path)
