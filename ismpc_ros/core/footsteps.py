@@ -109,9 +109,17 @@ def make_plan(
 ) -> FootstepPlan:
     """Build and validate a plan from array-likes (rows j = -1, 0, 1, ...)."""
     try:
+        raw_sides = np.asarray(sides, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PlanError(f"cannot read the sides as numbers: {exc}") from None
+    bad = np.flatnonzero(~np.isin(raw_sides, (LEFT, RIGHT)))
+    if bad.size:
+        raise PlanError(f"side {float(raw_sides[bad[0]])!r} is neither +1 (left) nor -1 (right)",
+                        int(bad[0]) - 1)
+    try:
         plan = FootstepPlan(
             positions_in_world=np.asarray(positions_in_world, dtype=float).reshape(-1, 2),
-            sides=np.asarray(sides, dtype=int),
+            sides=raw_sides.astype(int),
             landing_times_s=np.asarray(landing_times_s, dtype=float),
             ds_end_times_s=np.asarray(ds_end_times_s, dtype=float),
         )

@@ -17,7 +17,7 @@ import numpy as np
 from .candidate_generator import CandidateFootstep, VelocityFootstepGenerator
 from .config import RobotConfig
 from .errors import PlanError
-from .footsteps import LEFT, FootstepPlan
+from .footsteps import RIGHT, FootstepPlan
 
 #: landing happens at the first tick not earlier than the timestamp minus this [s]
 LANDING_TOLERANCE_S = 1e-9
@@ -48,7 +48,7 @@ class GaitSchedule:
         config: RobotConfig,
         generator: VelocityFootstepGenerator | None = None,
         start_time_s: float = 0.0,
-        first_support_side: int = LEFT,
+        first_support_side: int = RIGHT,
     ) -> GaitSchedule:
         """A walk that starts at rest with the feet side by side at x = 0, around y = 0.
 

@@ -18,6 +18,13 @@ INFINITE_BOUND = 1e30
 
 BACKENDS = ("daqp", "piqp", "quadprog", "qpsolvers-daqp")
 
+#: tolerances that make every backend agree with the active-set solution to 1e-8
+_TOLERANCES: dict[str, dict[str, float]] = {
+    "daqp": {"primal_tol": 1e-9},
+    "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-12, "eps_duality_gap_abs": 1e-10,
+             "eps_duality_gap_rel": 1e-12},
+}
+
 
 class QpResult(NamedTuple):
     """Outcome of one QP solve."""
@@ -118,7 +125,8 @@ class QpsolversBackend:
         h = np.concatenate([upper[ineq][up_ok], -lower[ineq][lo_ok]])
         try:
             x = self._qpsolvers.solve_qp(
-                self._p, f, g, h, a[:1], upper[:1], solver=self._solver)
+                self._p, f, g, h, a[:1], upper[:1], solver=self._solver,
+                **_TOLERANCES.get(self._solver, {}))
         except Exception as exc:  # noqa: BLE001 - backend errors become a status
             return QpResult(False, None, f"solver_error: {exc}", time.perf_counter() - started)
         elapsed = time.perf_counter() - started

@@ -20,7 +20,7 @@ import numpy as np
 from .candidate_generator import VelocityFootstepGenerator
 from .config import RobotConfig
 from .errors import ConfigError
-from .footsteps import FootstepPlan
+from .footsteps import RIGHT, FootstepPlan
 from .gait import GaitSchedule
 from .ismpc import IsMpc, MpcSolution
 from .lip import LipModel, divergent_component
@@ -132,11 +132,13 @@ class ClosedLoop:
         velocity_mps: tuple[float, float] | None = None,
         timing_adapter: TimingAdapter | None = None,
         backend: str | None = None,
+        first_support_side: int = RIGHT,
     ) -> None:
         self.config = config
         self.lip = LipModel(config.eta, config.mass_kg)
         self.generator = VelocityFootstepGenerator(config, velocity_mps)
-        self.schedule = GaitSchedule.standing_start(config, self.generator)
+        self.schedule = GaitSchedule.standing_start(config, self.generator,
+                                                    first_support_side=first_support_side)
         self.mpc = IsMpc(config, backend)
         self.timing_adapter = timing_adapter
         self.state = np.zeros((2, 3))  # CoM and ZMP at the midpoint between the feet, at rest

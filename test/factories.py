@@ -1,0 +1,217 @@
+"""Independent oracles and builders shared by the core tests.
+
+Nothing here reuses the formulas of ismpc_ros.core: the sliding ZMP region is evaluated from a
+direct piecewise reading of eq. (1) of the paper, integrals are computed numerically with
+scipy.integrate.quad and the LIP is integrated with scipy.integrate.solve_ivp.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.integrate import quad, solve_ivp
+
+from ismpc_ros.core.config import RobotConfig, load_config
+from ismpc_ros.core.footsteps import FootstepPlan
+from ismpc_ros.core.ismpc import MpcSolution
+from ismpc_ros.core.simulation import ClosedLoop, Push
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PARAMS_DIR = REPO_ROOT / "params"
+ROBOTS = ("hrp4", "nao")
+#: diagonal walking velocities (vx, vy) [m/s] used by the walk tests
+DIAGONAL_VELOCITY = {"hrp4": (0.2, 0.1), "nao": (0.06, 0.03)}
+
+
+def robot_config(robot: str) -> RobotConfig:
+    """The configuration of params/<robot>.yaml."""
+    return load_config(PARAMS_DIR / f"{robot}.yaml")
+
+
+# --- eq. (1): the sliding ZMP region ----------------------------------------------------------
+def region_center_eq1(
+    positions: np.ndarray, landing_s: np.ndarray, ds_end_s: np.ndarray, t_s: float
+) -> np.ndarray:
+    """Center of the ZMP region of eq. (1) at time t_s, read directly from the paper.
+
+    Rows i of the arrays hold footstep j = i - 1 (j = -1, 0, 1, ..., N). Step j lasts over
+    [t_s^j, t_s^{j+1}) (step N forever) and within it the center is
+    x^{j-1} + (x^j - x^{j-1}) * clip((t - t_s^j) / T_ds^j, 0, 1). Only defined for t >= t_s^0.
+    """
+    positions = np.asarray(positions, dtype=float)
+    t = float(t_s)
+    rows = len(landing_s)
+    if t < landing_s[1]:
+        raise ValueError(f"eq. (1) is not defined before t_s^0 ({t} < {landing_s[1]})")
+    row = 1
+    for i in range(1, rows):  # the step that contains t: the last footstep landed by t
+        if landing_s[i] <= t:
+            row = i
+    t_ds = ds_end_s[row] - landing_s[row]
+    if t_ds > 0.0:
+        fraction = min(max((t - landing_s[row]) / t_ds, 0.0), 1.0)
+    else:  # instantaneous double support: the region is on footstep j for the whole step
+        fraction = 1.0
+    return positions[row - 1] + (positions[row] - positions[row - 1]) * fraction
+
+
+def region_centers_eq1(
+    positions: np.ndarray, landing_s: np.ndarray, ds_end_s: np.ndarray, times_s: Sequence[float]
+) -> np.ndarray:
+    """region_center_eq1 at each time, shape (len(times), 2)."""
+    return np.array([region_center_eq1(positions, landing_s, ds_end_s, t) for t in times_s])
+
+
+def plan_arrays(plan: FootstepPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Copies of (positions, sides, landing times, end of double support) of a plan."""
+    return (np.array(plan.positions_in_world, dtype=float), np.array(plan.sides, dtype=int),
+            np.array(plan.landing_times_s, dtype=float), np.array(plan.ds_end_times_s, float))
+
+
+def footsteps_in_horizon(plan: FootstepPlan, t_s: float, horizon_s: float) -> int:
+    """F: candidates j >= 1 whose timestamp falls strictly inside [t, t + T_c)."""
+    return sum(1 for ts in plan.landing_times_s[2:] if ts - t_s < horizon_s - 1e-9)
+
+
+# --- integrals --------------------------------------------------------------------------------
+def weighted_integral(
+    eta: float, func: Callable[[float], float], from_s: float, to_s: float,
+    kinks: Sequence[float] = (),
+) -> float:
+    """eta * int_{from}^{to} e^{-eta tau} func(tau) d tau by quad, split at the kinks."""
+    cuts = sorted({from_s, to_s, *(k for k in kinks if from_s < k < to_s)})
+    total = 0.0
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        value, _ = quad(lambda tau: eta * math.exp(-eta * tau) * func(tau), a, b,
+                        epsabs=1e-14, epsrel=1e-13, limit=200)
+        total += value
+    return total
+
+
+def zmp_horizon_integral(eta: float, zmp0: float, velocities: np.ndarray, delta_s: float) -> float:
+    """eta * int_0^{C delta} e^{-eta tau} x_z(tau) for the piecewise-linear ZMP of the inputs."""
+    total = 0.0
+    z = float(zmp0)
+    for i, u in enumerate(velocities):
+        a = i * delta_s
+        z_start, rate = z, float(u)
+        value, _ = quad(lambda tau, a=a, z_start=z_start, rate=rate:
+                        eta * math.exp(-eta * tau) * (z_start + rate * (tau - a)),
+                        a, a + delta_s, epsabs=1e-15, epsrel=1e-13)
+        total += value
+        z += rate * delta_s
+    return total
+
+
+# --- LIP by ODE -------------------------------------------------------------------------------
+def lip_ode(
+    eta: float, mass_kg: float, state: np.ndarray, zmp_velocity: np.ndarray, dt_s: float,
+    force_n: np.ndarray | None = None,
+) -> np.ndarray:
+    """Integrate xddot_c = eta^2 (x_c - x_z) + F / m, xdot_z = u per axis with solve_ivp."""
+    force = np.zeros(2) if force_n is None else np.asarray(force_n, dtype=float)
+    out = np.empty((2, 3))
+    for axis in range(2):
+        u, f = float(zmp_velocity[axis]), float(force[axis])
+
+        def rhs(_t, y, u=u, f=f):
+            return [y[1], eta * eta * (y[0] - y[2]) + f / mass_kg, u]
+
+        sol = solve_ivp(rhs, (0.0, dt_s), state[axis], method="DOP853", rtol=1e-10,
+                        atol=1e-13)
+        assert sol.success, sol.message
+        out[axis] = sol.y[:, -1]
+    return out
+
+
+# --- closed-loop walks ------------------------------------------------------------------------
+@dataclass
+class SolvedTick:
+    """One IS-MPC iteration as the closed loop ran it."""
+
+    t_s: float
+    plan: FootstepPlan
+    state: np.ndarray
+    solution: MpcSolution
+
+
+def walk_and_capture(
+    config: RobotConfig, duration_s: float, velocity_mps: tuple[float, float] | None = None,
+    push: Push | None = None,
+) -> tuple[list[SolvedTick], list[dict[str, Any]]]:
+    """Run a ClosedLoop and capture every (t, plan, state, solution) it solved, and the records.
+
+    Stops at the first failure (the failed tick's solution is captured too).
+    """
+    loop = ClosedLoop(config, velocity_mps)
+    captured: list[SolvedTick] = []
+    solve = loop.mpc.solve
+
+    def capturing_solve(t_s, plan, state):
+        solution = solve(t_s, plan, state)
+        captured.append(SolvedTick(float(t_s), plan, np.array(state, dtype=float), solution))
+        return solution
+
+    loop.mpc.solve = capturing_solve
+    records = []
+    for _ in range(int(round(duration_s / config.sampling_time_s))):
+        record = loop.step(push)
+        records.append(record)
+        if "fell" in record:
+            break
+    return captured, records
+
+
+def zmp_samples(tick: SolvedTick, delta_s: float) -> np.ndarray:
+    """ZMP at t_{k+1}..t_{k+C} rebuilt from the state's ZMP and the ZMP velocities, (C, 2)."""
+    velocities = np.asarray(tick.solution.zmp_velocities_mps, dtype=float)
+    return tick.state[:, 2] + delta_s * np.cumsum(velocities, axis=0)
+
+
+def constraint_violations(tick: SolvedTick, config: RobotConfig) -> dict[str, float]:
+    """Largest violation of each QP-MPC constraint family by one solution [m] (<= 0: met).
+
+    The ZMP regions at t_{k+1}..t_{k+C} come from eq. (1) with the candidates j = 1..F replaced
+    by the chosen footsteps; the kinematic constraint uses x_f^0 = the support footstep.
+    """
+    delta = config.sampling_time_s
+    positions, sides, landing, ds_end = plan_arrays(tick.plan)
+    num_in = tick.solution.num_footsteps_in_horizon
+    chosen = np.asarray(tick.solution.footsteps_in_world, dtype=float)[:num_in]
+    positions[2:2 + num_in] = chosen
+    times = tick.t_s + delta * np.arange(1, config.horizon_steps + 1)
+    centers = region_centers_eq1(positions, landing, ds_end, times)
+    zmp = zmp_samples(tick, delta)
+    half_zmp = 0.5 * np.array([config.footprint_x_m, config.footprint_y_m])
+    zmp_violation = np.max(np.abs(zmp - centers) - half_zmp, initial=-np.inf)
+    kin_x = kin_y = -np.inf
+    for j in range(1, num_in + 1):
+        step = positions[j + 1] - positions[j]
+        kin_x = max(kin_x, abs(step[0]) - 0.5 * config.admissible_x_m)
+        kin_y = max(kin_y, abs(step[1] - sides[j + 1] * config.foot_separation_m)
+                    - 0.5 * config.admissible_y_m)
+    return {"zmp": float(zmp_violation), "kinematic_x": float(kin_x),
+            "kinematic_y": float(kin_y)}
+
+
+def record_plan(record: dict[str, Any], chosen: bool) -> tuple[np.ndarray, ...]:
+    """(positions, sides, landing, ds_end) of a tick record of simulate().
+
+    With `chosen`, the candidates j = 1..F are replaced by the footsteps IS-MPC chose.
+    """
+    candidates = record["candidates"]
+    positions = np.array([record["previous_footstep"], record["support_footstep"],
+                          *[c[:2] for c in candidates]], dtype=float)
+    sides = np.array([-record["support_side"], record["support_side"],
+                      *[c[2] for c in candidates]], dtype=int)
+    landing = np.array([-np.inf, record["support_ramp_s"][0], *[c[3] for c in candidates]])
+    ds_end = np.array([-np.inf, record["support_ramp_s"][1], *[c[4] for c in candidates]])
+    if chosen:
+        num_in = record["num_footsteps_in_horizon"]
+        positions[2:2 + num_in] = np.asarray(record["chosen_footsteps"], float)[:num_in]
+    return positions, sides, landing, ds_end
