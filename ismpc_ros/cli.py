@@ -11,7 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-from .core.errors import IsmpcError
+from .controllers import CONTROLLERS, timing_adapter_for, with_footprint
+from .core.errors import ConfigError, IsmpcError
 from .core.simulation import Push, simulate
 from .robots import load_robot
 
@@ -30,9 +31,35 @@ def _parser() -> argparse.ArgumentParser:
                      help="walking velocity [m/s] (default: the robot's walk_velocity_mps)")
     sim.add_argument("--push", type=float, nargs=4, metavar=("FX", "FY", "T0", "DUR"),
                      help="force [N] on the CoM from T0 [s] for DUR [s]")
+    sim.add_argument("--sta", choices=("on", "off"), default="on",
+                     help="step timing adaptation (default on; off still records F_est)")
+    sim.add_argument("--controller", choices=CONTROLLERS,
+                     help="controller (ismpc = --sta off, ismpc-sta = --sta on)")
+    sim.add_argument("--footprint", type=float, metavar="D",
+                     help="ZMP region size d_z on both axes [m] (default: the params file)")
     sim.add_argument("--backend", help="QP backend (default: the robot's qp_backend)")
+    sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a parameter of the params file (repeatable)")
     sim.add_argument("--out", default="out/simulate", metavar="DIR",
                      help="where run.json and run.png go (default out/simulate)")
+
+    sw = sub.add_parser("sweep", help="bisect the interval of push forces withstood")
+    sw.add_argument("--robot", default="hrp4")
+    sw.add_argument("--controller", choices=CONTROLLERS, default="ismpc-sta")
+    sw.add_argument("--axis", choices=("x", "y"), required=True)
+    sw.add_argument("--push-time", type=float, default=2.7, metavar="T0",
+                    help="push start [s] (default 2.7: start of a single support)")
+    sw.add_argument("--push-duration", type=float, default=0.1, metavar="DUR",
+                    help="push duration [s] (default 0.1)")
+    sw.add_argument("--footprint", type=float, metavar="D",
+                    help="ZMP region size d_z on both axes [m]")
+    sw.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a parameter of the params file (repeatable)")
+    sw.add_argument("--json", metavar="OUT", help="write the interval and every run as JSON")
+
+    fig = sub.add_parser("figures", help="draw the paper-like figures (Fig. 4, Fig. 6)")
+    fig.add_argument("--out", default="doc/figures", metavar="DIR")
 
     bench = sub.add_parser("bench", help="print per-tick costs of the controllers")
     bench.add_argument("--ticks", type=int, default=1000,
@@ -41,10 +68,34 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _controller(args: argparse.Namespace) -> str:
+    from_sta = "ismpc-sta" if args.sta == "on" else "ismpc"
+    if args.controller is None:
+        return from_sta
+    if args.sta == "off" and args.controller != "ismpc":
+        raise ConfigError("sta", args.sta, f"contradicts --controller {args.controller}")
+    return args.controller
+
+
+def parse_overrides(items: list[str]) -> dict[str, object]:
+    """KEY=VALUE pairs (values read as YAML scalars) for RobotConfig.replace."""
+    import yaml
+
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError("set", item, "must read KEY=VALUE")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
 def _simulate(args: argparse.Namespace) -> int:
-    config = load_robot(args.robot)
+    config = with_footprint(load_robot(args.robot, parse_overrides(args.set)), args.footprint)
+    controller = _controller(args)
     push = Push(tuple(args.push[:2]), args.push[2], args.push[3]) if args.push else None
     settings = {
+        "controller": controller,
         "robot": args.robot,
         "duration_s": args.duration,
         "velocity_mps": list(args.velocity or config.walk_velocity_mps),
@@ -53,19 +104,64 @@ def _simulate(args: argparse.Namespace) -> int:
     }
     result = simulate(config, args.duration, velocity_mps=tuple(args.velocity)
                       if args.velocity else None, push=push, backend=args.backend,
-                      settings=settings)
+                      settings=settings, timing_adapter=timing_adapter_for(controller, config))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     document = result.as_json()
     (out / "run.json").write_text(json.dumps(document))
     from .plotting import plot_run
 
-    plot_run(document, out / "run.png", title=f"{args.robot}")
+    plot_run(document, out / "run.png", title=f"{args.robot}, {controller}")
     ticks = result.ticks
     status = (f"FELL at t = {result.failure_time_s:.2f} s: {result.failure_reason}"
               if result.fell else "walked without failure")
-    print(f"{args.robot}: {len(ticks)} ticks, {status}")
+    print(f"{args.robot} ({controller}): {len(ticks)} ticks, {status}")
+    for line in timing_summary(ticks):
+        print("  " + line)
     print(f"wrote {out / 'run.json'} and {out / 'run.png'}")
+    return 0
+
+
+def timing_summary(ticks: list[dict]) -> list[str]:
+    """One line per step whose landing time STA moved: candidate -> adapted, rules used."""
+    lines = []
+    first: dict[tuple[float, int], dict] = {}
+    for tick in ticks:
+        status = tick.get("sta_status")
+        if status in (None, "nominal", "disabled", "no_step"):
+            continue
+        step = round(tick["support_ramp_s"][0], 6), tick["support_side"]
+        entry = first.setdefault(step, {"from": tick["candidate_next_landing_s"],
+                                        "t0": tick["t"], "rules": set()})
+        entry["to"] = tick["adapted_next_landing_s"]
+        entry["t1"] = tick["t"]
+        entry["rules"].add(status)
+    for entry in first.values():
+        lines.append(
+            f"STA t = {entry['t0']:.2f}-{entry['t1']:.2f} s: next landing "
+            f"{entry['from']:.3f} -> {entry['to']:.3f} s ({entry['to'] - entry['from']:+.3f} s; "
+            f"{', '.join(sorted(entry['rules']))})")
+    return lines
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import SweepSpec, sweep
+
+    overrides = parse_overrides(args.set)
+    # validate everything before starting processes
+    with_footprint(load_robot(args.robot, overrides), args.footprint)
+    Push((0.0, 0.0), args.push_time, args.push_duration)
+    spec = SweepSpec(args.robot, args.controller, args.axis, args.push_time,
+                     args.push_duration, args.footprint, tuple(sorted(overrides.items())))
+    result = sweep(spec, workers=max(1, args.workers))
+    lo, hi = result["interval_n"]
+    print(f"{args.robot} {args.controller} {args.axis}: withstands [{lo:.1f}, {hi:.1f}] N "
+          f"(push at {args.push_time:g} s for {args.push_duration:g} s, "
+          f"{len(result['runs'])} runs, {result['wall_time_s']:.1f} s)")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2))
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -75,6 +171,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return _simulate(args)
+        if args.command == "sweep":
+            return _sweep(args)
+        if args.command == "figures":
+            from .figures import draw_all
+
+            for path in draw_all(args.out):
+                print(f"wrote {path}")
+            return 0
         if args.command == "bench":
             from .bench import main as bench_main
 

@@ -26,8 +26,8 @@ def known_robots() -> list[str]:
     return sorted(p.stem for p in params_directory().glob("*.yaml"))
 
 
-def load_robot(robot: str) -> RobotConfig:
-    """Load and validate ``params/<robot>.yaml``.
+def load_robot(robot: str, overrides: dict[str, object] | None = None) -> RobotConfig:
+    """Load and validate ``params/<robot>.yaml``, with optional parameter overrides.
 
     Raises:
         ConfigError: unknown robot (naming the known ones) or invalid file.
@@ -37,4 +37,5 @@ def load_robot(robot: str) -> RobotConfig:
     if not path.is_file():
         raise ConfigError("robot", robot,
                           f"unknown robot (known: {', '.join(known_robots()) or 'none'})")
-    return load_config(path)
+    config = load_config(path)
+    return config.replace(**overrides) if overrides else config

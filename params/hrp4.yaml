@@ -24,6 +24,7 @@
     footstep_weight: 10000.0      # mu (not given in the paper)
     swing_height_m: 0.05
     divergence_threshold_m: 0.5
-    walk_velocity_mps: [0.2, 0.0]
+    walk_velocity_mps: [0.1, 0.0]
     tail_preview_s: 3.0
+    sta_swing_time_bound: false  # LIP reproduction of Sect. V: see README, 'The swing-time bound'
     qp_backend: daqp

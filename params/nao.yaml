@@ -26,4 +26,5 @@
     divergence_threshold_m: 0.2
     walk_velocity_mps: [0.1, 0.0]
     tail_preview_s: 1.5
+    sta_swing_time_bound: true  # the robot's swing foot is bounded by v_sw_max
     qp_backend: daqp

@@ -44,13 +44,27 @@ def test_simulate_writes_run_json_and_png(tmp_path):
 
 def test_a_push_without_sta_reports_the_failure(tmp_path):
     code = main(["simulate", "--robot", "hrp4", "--duration", "5", "--push", "97.5", "-136.5",
-                 "2.7", "0.1", "--out", str(tmp_path)])
+                 "2.7", "0.1", "--sta", "off", "--out", str(tmp_path)])
     assert code == 0
     document = json.loads((tmp_path / "run.json").read_text())
     assert document["fell"] is True
     assert 2.7 <= document["failure"]["time_s"] <= 3.0
     assert "infeasible" in document["failure"]["reason"]
     assert document["settings"]["push"] == [97.5, -136.5, 2.7, 0.1]
+    assert document["settings"]["controller"] == "ismpc"
+    # STA off still monitors F_est, so the failure can be explained from the record
+    assert {"xu_min", "xu_max", "yu_min", "yu_max"} <= set(document["ticks"][-1])
+    assert {t["sta_status"] for t in document["ticks"]} == {"disabled"}
+
+
+def test_the_same_push_with_sta_is_recovered_and_the_summary_says_how(tmp_path, capsys):
+    code = main(["simulate", "--robot", "hrp4", "--duration", "8", "--push", "97.5", "-136.5",
+                 "2.7", "0.1", "--out", str(tmp_path)])
+    assert code == 0
+    document = json.loads((tmp_path / "run.json").read_text())
+    assert document["fell"] is False and document["settings"]["controller"] == "ismpc-sta"
+    out = capsys.readouterr().out
+    assert "walked without failure" in out and "next landing 3.000 ->" in out
 
 
 @pytest.mark.parametrize(
@@ -62,6 +76,10 @@ def test_a_push_without_sta_reports_the_failure(tmp_path):
         (["simulate", "--push", "1", "2", "nan", "0.1"], "'push'"),
         (["simulate", "--push", "1", "2", "1.0", "-0.1"], "'push'"),
         (["simulate", "--velocity", "nan", "0"], "not finite"),
+        (["simulate", "--set", "mass_kg=-3"], "'mass_kg'"),
+        (["simulate", "--set", "no_such_key=1"], "'no_such_key'"),
+        (["simulate", "--sta", "off", "--controller", "ismpc-sta"], "'sta'"),
+        (["sweep", "--axis", "x", "--push-time", "-1"], "'push'"),
     ],
 )
 def test_bad_input_is_one_clear_line_not_a_traceback(args, message):

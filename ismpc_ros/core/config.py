@@ -67,6 +67,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
               -5.0, 5.0, length=2),
     ParamSpec("tail_preview_s", float, 3.0,
               "candidate footsteps are generated this far beyond the horizon [s]", 0.0, 60.0),
+    ParamSpec("sta_swing_time_bound", bool, True,
+              "QP-STA bounds the single support by the swing foot's time to reach the footstep "
+              "(eps_t = distance / v_sw_max); false keeps only T_s_min there"),
     ParamSpec("qp_backend", str, "daqp", "IS-MPC QP backend",
               choices=("daqp", "piqp", "quadprog", "qpsolvers-daqp")),
 )
@@ -102,6 +105,7 @@ class RobotConfig:
     divergence_threshold_m: float
     walk_velocity_mps: tuple[float, float]
     tail_preview_s: float
+    sta_swing_time_bound: bool
     qp_backend: str
 
     @property
@@ -147,6 +151,10 @@ class RobotConfig:
 def _coerce(spec: ParamSpec, value: Any) -> Any:
     if value is None:
         raise ConfigError(spec.name, value, "is missing")
+    if spec.kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(spec.name, value, "must be true or false")
+        return value
     if spec.kind is str:
         if not isinstance(value, str):
             raise ConfigError(spec.name, value, "must be a string")

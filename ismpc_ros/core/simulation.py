@@ -148,7 +148,8 @@ class ClosedLoop:
             support.side: np.array([support.x_m, support.y_m, 0.0]),
             -support.side: np.array([0.0, -support.side * half, 0.0]),
         }
-        self.swing = SwingFoot(self.feet[-support.side], config.swing_height_m)
+        self.swing = SwingFoot(self.feet[-support.side], config.swing_height_m,
+                               config.swing_velocity_max_mps)
         self.last_solution: MpcSolution | None = None
         self.tick = 0
 
@@ -168,7 +169,8 @@ class ClosedLoop:
             self.swing.land(self.swing.position[:2])
             self.feet[landed_side] = self.swing.position.copy()
             self.schedule.land(*self.swing.position[:2])
-            self.swing = SwingFoot(self.feet[-landed_side], cfg.swing_height_m)
+            self.swing = SwingFoot(self.feet[-landed_side], cfg.swing_height_m,
+                                   cfg.swing_velocity_max_mps)
             record["landed"] = landed_side
         plan = self.schedule.window(t)
         candidate_next = plan.next_landing_time_s
@@ -250,11 +252,12 @@ def simulate(
     timing_adapter: TimingAdapter | None = None,
     backend: str | None = None,
     settings: dict[str, Any] | None = None,
+    first_support_side: int = RIGHT,
 ) -> SimulationResult:
     """Walk for duration_s [s]; stop at the first failure."""
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise ConfigError("duration", duration_s, "must be a positive number of seconds")
-    loop = ClosedLoop(config, velocity_mps, timing_adapter, backend)
+    loop = ClosedLoop(config, velocity_mps, timing_adapter, backend, first_support_side)
     result = SimulationResult(config=config, ticks=[], settings=dict(settings or {}))
     num_ticks = int(round(duration_s / config.sampling_time_s))
     for _ in range(num_ticks):

@@ -1,10 +1,15 @@
 """Swing foot trajectories that follow the footstep chosen by IS-MPC.
 
-Horizontally the foot follows a cubic from its current position and velocity to the target
-footstep, reached with zero velocity at the landing time; vertically it rises to the lift height
-at mid-swing and comes down to the ground at landing. Whenever the target or the landing time
-changes, the cubic is re-anchored at the current swing state, so position and velocity stay
-continuous.
+Vertically the foot rises to the lift height at mid-swing and comes down to the ground at
+landing. Horizontally there are two profiles:
+
+- without a speed bound, a cubic from the current position and velocity to the target footstep,
+  reached with zero velocity at the landing time (position and velocity stay continuous when the
+  target or the landing time changes: the cubic is re-anchored at the current swing state);
+- with a speed bound v_sw_max (what the closed loop uses), the foot moves toward the target at
+  v_sw_max on each axis, waits above it, and moves faster only when the time left would not do
+  otherwise. The time it still needs, max(|x_sw - x_f^1|, |y_sw - y_f^1|) / v_sw_max, is then
+  exactly the eps_t of QP-STA in single support.
 """
 
 from __future__ import annotations
@@ -27,10 +32,13 @@ def _cubic(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, duration_s: float, ta
 class SwingFoot:
     """State of the swinging foot in the world frame (x, y, z) [m] and its velocity [m/s]."""
 
-    def __init__(self, position_in_world: np.ndarray, lift_height_m: float) -> None:
+    def __init__(self, position_in_world: np.ndarray, lift_height_m: float,
+                 max_speed_mps: float | None = None) -> None:
         self.position = np.asarray(position_in_world, dtype=float).copy()
         self.velocity = np.zeros(3)
         self.lift_height_m = float(lift_height_m)
+        #: horizontal speed bound per axis [m/s]; None selects the cubic profile
+        self.max_speed_mps = max_speed_mps
 
     def advance(
         self,
@@ -51,8 +59,16 @@ class SwingFoot:
             return
         remaining = landing_time_s - start
         tau = t_to_s - start
-        xy, vxy = _cubic(self.position[:2], self.velocity[:2], np.asarray(target_xy, float),
-                         remaining, tau)
+        target = np.asarray(target_xy, float)
+        if self.max_speed_mps is None:
+            xy, vxy = _cubic(self.position[:2], self.velocity[:2], target, remaining, tau)
+        else:
+            moving = min(tau, remaining)
+            gap = target - self.position[:2]
+            speed = np.maximum(self.max_speed_mps, np.abs(gap) / remaining)
+            step = np.clip(gap, -speed * moving, speed * moving)
+            xy = self.position[:2] + step
+            vxy = step / tau
         mid = 0.5 * (liftoff_time_s + landing_time_s)
         z0 = np.array([self.position[2]])
         vz0 = np.array([self.velocity[2]])

@@ -1,0 +1,187 @@
+"""QP-STA: feasibility-driven adaptation of the current step's duration (Sect. IV-C).
+
+Before each IS-MPC iteration, the time-to-step Delta lambda = exp(-eta (t_s^1 - t_k)) is chosen
+as close as possible to the candidate's while keeping (x_u, y_u) inside the conservative
+feasibility region F_est (with margins eps_x, eps_y), within the timing limits T_s_min, T_s_max,
+and leaving enough time to finish the current phase (eps_t). QP-STA has one variable: every
+constraint is a half-line, so it is solved exactly by intersecting them and projecting.
+
+When no Delta lambda satisfies every constraint, the rule of Sect. V-C acts in single support
+(put the swing foot down as soon as allowed and let the next step recover); in double support
+the Delta lambda with the least constraint violation is taken. Each tick reports which rule
+acted.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import RobotConfig
+from .feasibility import conservative_estimate, feasibility_coefficients
+from .footsteps import FootstepPlan
+from .simulation import TimingContext, TimingDecision
+
+STATUS_NOMINAL = "nominal"  # candidate timing kept
+STATUS_ADAPTED = "adapted"  # QP-STA moved t_s^1
+STATUS_STEP_EARLY = "infeasible_step_early"  # Sect. V-C rule: land as soon as allowed
+STATUS_LEAST_VIOLATION = "infeasible_least_violation"  # double support fallback
+STATUS_TIMING = "timing_infeasible"  # the timing limits alone leave no interval
+STATUS_DISABLED = "disabled"  # monitoring only (STA off)
+STATUS_NO_STEP = "no_step"  # no candidate footstep to time
+
+
+@dataclass(frozen=True)
+class StaProblem:
+    """QP-STA data: min (dl - dl_hat)^2 s.t. a_i dl <= b_i and dl_min <= dl <= dl_max."""
+
+    delta_lambda_candidate: float
+    a: np.ndarray  # (4,) feasibility rows
+    b: np.ndarray
+    delta_lambda_min: float
+    delta_lambda_max: float
+
+
+@dataclass(frozen=True)
+class StaSolution:
+    """QP-STA outcome: the chosen Delta lambda, whether it was feasible, the interval found."""
+
+    delta_lambda: float
+    feasible: bool
+    interval: tuple[float, float]
+
+
+def solve_sta(problem: StaProblem) -> StaSolution:
+    """Solve QP-STA exactly: intersect the half-lines, project the candidate onto them."""
+    lo = problem.delta_lambda_min
+    hi = problem.delta_lambda_max
+    ok = True
+    for a, b in zip(problem.a.tolist(), problem.b.tolist()):
+        if a > 0.0:
+            hi = min(hi, b / a)
+        elif a < 0.0:
+            lo = max(lo, b / a)
+        elif b < 0.0:
+            ok = False
+    if ok and lo <= hi:
+        return StaSolution(min(max(problem.delta_lambda_candidate, lo), hi), True, (lo, hi))
+    return StaSolution(problem.delta_lambda_candidate, False, (lo, hi))
+
+
+def least_violation(problem: StaProblem) -> float:
+    """The Delta lambda in the timing interval that minimizes the worst feasibility violation."""
+    lo, hi = problem.delta_lambda_min, problem.delta_lambda_max
+    if lo > hi:
+        return hi
+    points = [lo, hi]
+    a, b = problem.a.tolist(), problem.b.tolist()
+    for i in range(len(a)):
+        for j in range(i + 1, len(a)):
+            if a[i] != a[j]:
+                x = (b[i] - b[j]) / (a[i] - a[j])
+                if lo < x < hi:
+                    points.append(x)
+
+    def worst(x: float) -> float:
+        return max(ai * x - bi for ai, bi in zip(a, b))
+
+    return min(points, key=worst)
+
+
+class StepTimingAdapter:
+    """The STA module of Fig. 1: adapts t_s^1 before IS-MPC runs (or only monitors F_est)."""
+
+    def __init__(self, config: RobotConfig, enabled: bool = True) -> None:
+        self.config = config
+        self.enabled = enabled
+        self.last_solve_time_s = 0.0
+
+    def timing_interval(
+        self, t_s: float, plan: FootstepPlan, context: TimingContext
+    ) -> tuple[float, float, float]:
+        """(Delta lambda_min, Delta lambda_max, eps_t) of the timing constraints."""
+        cfg = self.config
+        eta = cfg.eta
+        touchdown = context.support_touchdown_time_s
+        next_landing = plan.next_landing_time_s
+        if context.in_double_support:
+            center = plan.sliding_region_center(t_s)
+            support = plan.positions_in_world[1]
+            single_support = next_landing - float(plan.ds_end_times_s[1])
+            eps_t = single_support + float(np.max(np.abs(center - support))) / (
+                cfg.zmp_velocity_max_mps)
+        elif cfg.sta_swing_time_bound:
+            target = (context.previous_target_in_world
+                      if context.previous_target_in_world is not None
+                      else plan.positions_in_world[2])
+            gap = np.abs(context.swing_foot_position_in_world[:2] - target)
+            eps_t = float(np.max(gap)) / cfg.swing_velocity_max_mps
+        else:
+            eps_t = 0.0
+        dl_min = math.exp(-eta * (touchdown + cfg.step_duration_max_s - t_s))
+        dl_max = min(math.exp(-eta * (touchdown + cfg.step_duration_min_s - t_s)),
+                     math.exp(-eta * eps_t))
+        if context.in_double_support:
+            # the double support ramp moves with t_s^1; it may not start after t_k
+            ramp_step = next_landing - float(plan.landing_times_s[1])
+            dl_min = max(dl_min, math.exp(-eta * ramp_step))
+        return dl_min, dl_max, eps_t
+
+    def problem(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
+                context: TimingContext) -> tuple[StaProblem, object]:
+        """Set up QP-STA at t_s; also returns the F_est bounds object."""
+        cfg = self.config
+        coefficients = feasibility_coefficients(t_s, plan, cfg)
+        dl_min, dl_max, eps_t = self.timing_interval(t_s, plan, context)
+        lin_lo, lin_hi = min(dl_min, dl_max), max(dl_min, dl_max)
+        lin_lo = min(lin_lo, coefficients.delta_lambda)
+        lin_hi = max(lin_hi, coefficients.delta_lambda)
+        estimate = conservative_estimate(coefficients, lin_lo, lin_hi)
+        xu = state[:, 0] + state[:, 1] / cfg.eta
+        eps = (cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m)
+        ab, gb = estimate.alpha_bar, estimate.gamma_bar
+        # lower bounds: ab dl + gb + eps <= xu ; upper bounds: xu <= ab dl + gb - eps
+        a = np.array([ab[0], -ab[1], ab[2], -ab[3]])
+        b = np.array([xu[0] - gb[0] - eps[0], gb[1] - eps[0] - xu[0],
+                      xu[1] - gb[2] - eps[1], gb[3] - eps[1] - xu[1]])
+        problem = StaProblem(coefficients.delta_lambda, a, b, dl_min, dl_max)
+        return problem, (estimate, eps_t)
+
+    def adapt(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
+              context: TimingContext) -> TimingDecision:
+        """Choose t_s^1 for this tick (None keeps the candidate)."""
+        if plan.num_candidates < 1:
+            return TimingDecision(None, STATUS_NO_STEP)
+        eta = self.config.eta
+        problem, (estimate, eps_t) = self.problem(t_s, plan, state, context)
+        started = time.perf_counter()
+        solution = solve_sta(problem)
+        self.last_solve_time_s = time.perf_counter() - started
+        if not self.enabled:
+            chosen, status = problem.delta_lambda_candidate, STATUS_DISABLED
+        elif solution.feasible:
+            chosen = solution.delta_lambda
+            status = (STATUS_NOMINAL if chosen == problem.delta_lambda_candidate
+                      else STATUS_ADAPTED)
+        elif problem.delta_lambda_min > problem.delta_lambda_max:
+            chosen, status = problem.delta_lambda_max, STATUS_TIMING
+        elif not context.in_double_support:
+            chosen, status = problem.delta_lambda_max, STATUS_STEP_EARLY
+        else:
+            chosen, status = least_violation(problem), STATUS_LEAST_VIOLATION
+        bounds = estimate.bounds(chosen)
+        report = {
+            "xu_min": float(bounds[0]), "xu_max": float(bounds[1]),
+            "yu_min": float(bounds[2]), "yu_max": float(bounds[3]),
+            "sta_delta_lambda": chosen,
+            "sta_delta_lambda_candidate": problem.delta_lambda_candidate,
+            "sta_interval": [problem.delta_lambda_min, problem.delta_lambda_max],
+            "sta_eps_t_s": eps_t,
+            "sta_solve_time_s": self.last_solve_time_s,
+        }
+        if chosen == problem.delta_lambda_candidate:
+            return TimingDecision(None, status, report)
+        return TimingDecision(t_s + math.log(1.0 / chosen) / eta, status, report)

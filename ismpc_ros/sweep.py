@@ -1,0 +1,105 @@
+"""Push sweeps: the interval of forces a controller withstands along one axis.
+
+A push of force F along the axis, applied at `push_time_s` for `push_duration_s`, is withstood
+when the run, lasting at least 5 s after the push, does not fail. The interval [F_min, F_max]
+around 0 is found by bisection to 1 N on each side; the two sides are bisected in parallel, one
+process per core, with a progress bar on stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from .controllers import timing_adapter_for, with_footprint
+from .core.simulation import Push, simulate
+from .robots import load_robot
+
+RECOVERY_TIME_S = 5.0
+SEARCH_LIMIT_N = 1000.0
+RESOLUTION_N = 1.0
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What to sweep: robot, controller, axis, push timing, footprint."""
+
+    robot: str
+    controller: str
+    axis: str  # "x" or "y"
+    push_time_s: float = 2.7
+    push_duration_s: float = 0.1
+    footprint_m: float | None = None
+    overrides: tuple[tuple[str, object], ...] = ()
+
+
+def withstands(spec: SweepSpec, force_n: float) -> bool:
+    """True when the controller survives the push of `force_n` along the axis."""
+    config = with_footprint(load_robot(spec.robot, dict(spec.overrides)), spec.footprint_m)
+    force = (force_n, 0.0) if spec.axis == "x" else (0.0, force_n)
+    duration = spec.push_time_s + spec.push_duration_s + RECOVERY_TIME_S
+    result = simulate(config, duration, push=Push(force, spec.push_time_s, spec.push_duration_s),
+                      timing_adapter=timing_adapter_for(spec.controller, config))
+    return not result.fell
+
+
+def _job(args: tuple[SweepSpec, float]) -> bool:
+    return withstands(*args)
+
+
+def _progress(done: int, total: int, started: float, label: str) -> None:
+    width = 30
+    filled = int(width * done / max(total, 1))
+    elapsed = time.perf_counter() - started
+    sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
+                     f"runs, {elapsed:5.1f} s")
+    sys.stderr.flush()
+
+
+def sweep(spec: SweepSpec, workers: int = 2, progress: bool = True) -> dict[str, Any]:
+    """Bisect both sides of the withstood interval; returns the interval and its evidence."""
+    started = time.perf_counter()
+    # each side: lo withstood, hi not withstood (magnitudes)
+    sides = {-1: [0.0, SEARCH_LIMIT_N], 1: [0.0, SEARCH_LIMIT_N]}
+    runs: list[dict[str, Any]] = []
+    rounds = 1
+    while (SEARCH_LIMIT_N / 2**rounds) > RESOLUTION_N:
+        rounds += 1
+    total = 2 * (rounds + 1)
+    label = f"{spec.robot} {spec.controller} {spec.axis}"
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        # first check the search limits themselves
+        limits = list(pool.map(_job, [(spec, -SEARCH_LIMIT_N), (spec, SEARCH_LIMIT_N)]))
+        for sign, ok in zip((-1, 1), limits):
+            runs.append({"force_n": sign * SEARCH_LIMIT_N, "withstood": ok})
+            if ok:
+                sides[sign] = [SEARCH_LIMIT_N, SEARCH_LIMIT_N]
+        done = 2
+        if progress:
+            _progress(done, total, started, label)
+        while any(hi - lo > RESOLUTION_N for lo, hi in sides.values()):
+            active = [s for s, (lo, hi) in sides.items() if hi - lo > RESOLUTION_N]
+            mids = {s: 0.5 * (sides[s][0] + sides[s][1]) for s in active}
+            outcomes = list(pool.map(_job, [(spec, s * mids[s]) for s in active]))
+            for s, ok in zip(active, outcomes):
+                runs.append({"force_n": s * mids[s], "withstood": ok})
+                if ok:
+                    sides[s][0] = mids[s]
+                else:
+                    sides[s][1] = mids[s]
+            done += len(active)
+            if progress:
+                _progress(min(done, total), total, started, label)
+    if progress:
+        sys.stderr.write("\n")
+    return {
+        "spec": asdict(spec),
+        "interval_n": [-sides[-1][0], sides[1][0]],
+        "resolution_n": RESOLUTION_N,
+        "search_limit_n": SEARCH_LIMIT_N,
+        "runs": runs,
+        "wall_time_s": time.perf_counter() - started,
+    }
