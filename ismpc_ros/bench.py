@@ -16,7 +16,8 @@ import numpy as np
 
 from .core.config import RobotConfig
 from .core.qp_backends import installed_backends
-from .core.simulation import ClosedLoop
+from .core.simulation import ClosedLoop, Push
+from .core.sta import StepTimingAdapter
 from .robots import load_robot
 
 MIN_TICKS = 1000
@@ -56,6 +57,29 @@ def bench_ismpc(config: RobotConfig, backend: str, num_ticks: int) -> dict[str, 
     }
 
 
+def bench_sta(config: RobotConfig, num_ticks: int) -> dict[str, Any]:
+    """QP-STA per tick: the exact 1-D solve alone, and set-up (F_est, timing) plus solve.
+
+    The walk is pushed as in Sect. V-A (97.5, -136.5) N at 2.7 s for 0.1 s, so that the
+    adaptation acts on some ticks; a fresh walk starts whenever one ends.
+    """
+    push = Push((97.5, -136.5), 2.7, 0.1)
+    solve: list[float] = []
+    total: list[float] = []
+    adapted = 0
+    loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))
+    while len(solve) < num_ticks:
+        record = loop.step(push)
+        if "sta_solve_time_s" in record:
+            solve.append(record["sta_solve_time_s"])
+            total.append(record["sta_time_s"])
+            adapted += record["sta_status"] not in ("nominal", "disabled")
+        if "fell" in record or loop.time_s > 8.0:
+            loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))
+    return {"ticks": len(solve), "adapted_ticks": adapted, "solve": _stats_us(solve),
+            "setup_and_solve": _stats_us(total)}
+
+
 def run_bench(ticks: int = MIN_TICKS, robots: tuple[str, ...] = ("hrp4", "nao"),
               backends: list[str] | None = None) -> dict[str, Any]:
     """Run every benchmark and return the figures as a JSON-able document."""
@@ -74,6 +98,7 @@ def run_bench(ticks: int = MIN_TICKS, robots: tuple[str, ...] = ("hrp4", "nao"),
             "package_backend": config.qp_backend,
             "rows": rows,
         }
+        report.setdefault("sta", {})[robot] = bench_sta(config, ticks)
     return report
 
 
@@ -100,6 +125,13 @@ def format_report(report: dict[str, Any]) -> str:
         lines.append(f"  ({base['ticks']} receding-horizon ticks per row; ratio = total median "
                      f"over the package backend's; * = package backend)")
         lines.append("")
+    for robot, entry in report.get("sta", {}).items():
+        lines.append(
+            f"QP-STA per tick, {robot} ({entry['ticks']} ticks, {entry['adapted_ticks']} "
+            f"adapted): solve med {entry['solve']['median_us']:.1f} us, p99 "
+            f"{entry['solve']['p99_us']:.1f} us; set-up + solve med "
+            f"{entry['setup_and_solve']['median_us']:.1f} us, p99 "
+            f"{entry['setup_and_solve']['p99_us']:.1f} us")
     return "\n".join(lines)
 
 

@@ -17,6 +17,7 @@ single support duration of the current step are kept).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,12 +56,12 @@ class FeasibilityCoefficients:
 class LinearBounds:
     """Bounds of F_est: alpha_bar Delta lambda + gamma_bar, rows as in BOUND_ROWS."""
 
-    alpha_bar: np.ndarray
-    gamma_bar: np.ndarray
+    alpha_bar: Sequence[float]
+    gamma_bar: Sequence[float]
 
     def bounds(self, delta_lambda: float) -> np.ndarray:
         """Bounds (x_u^m, x_u^M, y_u^m, y_u^M) of F_est at a time-to-step."""
-        return self.alpha_bar * delta_lambda + self.gamma_bar
+        return np.asarray(self.alpha_bar) * delta_lambda + np.asarray(self.gamma_bar)
 
 
 def _ramp_tail_terms(eta: float, x: float, t1: float, a: float, b: float,
@@ -85,6 +86,9 @@ def feasibility_coefficients(
 ) -> FeasibilityCoefficients:
     """Closed-form bounds of the feasibility region F^k at t_s for the plan (both axes).
 
+    This runs before IS-MPC on every tick, so it works on Python floats: for a dozen ramps that
+    is several times cheaper than numpy calls.
+
     Raises:
         ValueError: the plan has no candidate footstep (there is no step to time).
 
@@ -94,48 +98,85 @@ def feasibility_coefficients(
     eta = config.eta
     horizon = config.horizon_s
     decay = math.exp(-eta * horizon)
-    t1 = float(plan.landing_times_s[2]) - t_s
-    in_ds = plan.is_double_support(t_s)
-    starts = plan.landing_times_s[1:] - t_s - t1  # offsets a_j of ramps j = 0..N from t_s^1
-    ends = plan.ds_end_times_s[1:] - t_s - t1
-    positions = plan.positions_in_world
-    increments = positions[1:] - positions[:-1]  # (N + 1, 2), row j: x^j - x^{j-1}
-    num_ramps = starts.shape[0]
-    # H_j(0) and H_j(T_c) as (alpha, beta, gamma) per ramp
-    h0 = np.zeros((num_ramps, 3))
-    ht = np.zeros((num_ramps, 3))
-    for j in range(num_ramps):
-        a, b = float(starts[j]), float(ends[j])
+    landings = plan.landing_times_s.tolist()
+    ds_ends = plan.ds_end_times_s.tolist()
+    positions = plan.positions_in_world.tolist()
+    sides = plan.sides.tolist()
+    t1 = landings[2] - t_s
+    in_ds = t_s < ds_ends[1]
+    hzx, hzy = 0.5 * config.footprint_x_m, 0.5 * config.footprint_y_m
+    hkx, hky = 0.5 * config.admissible_x_m, 0.5 * config.admissible_y_m
+    ell = config.foot_separation_m
+    x_prev, y_prev = positions[0]
+    # accumulators (alpha, beta, gamma) for x_u^m, x_u^M, y_u^m, y_u^M
+    acc = [[0.0, 0.0, 0.0] for _ in range(4)]
+    beyond_x = beyond_y = 0.0  # ramps wholly beyond the horizon: tail only, alpha only
+    for i in range(1, len(landings)):  # ramp j = i - 1
+        a = landings[i] - t_s - t1
+        b = ds_ends[i] - t_s - t1
         width = max(b - a, 1e-12)
-        if j == 0 and not in_ds:
-            # the current double support is over and stays where it was
-            h0[j] = (0.0, 0.0, 1.0)
-            ht[j] = (0.0, 0.0, decay)
+        inc_x = positions[i][0] - positions[i - 1][0]
+        inc_y = positions[i][1] - positions[i - 1][1]
+        if i > 1 and t1 + a >= horizon:
+            weight = math.exp(-eta * a) * (-math.expm1(-eta * width) / (eta * width))
+            beyond_x += inc_x * weight
+            beyond_y += inc_y * weight
             continue
-        h0[j] = _ramp_tail_terms(eta, 0.0, t1, a, b, width)
-        ht[j] = _ramp_tail_terms(eta, horizon, t1, a, b, width)
+        if i == 1:
+            # the current ramp: the same in the bound and in the tail, H_0(0) only; over (and
+            # fixed in time) in single support
+            h0 = _ramp_tail_terms(eta, 0.0, t1, a, b, width) if in_ds else (0.0, 0.0, 1.0)
+            for row, inc in ((0, inc_x), (1, inc_x), (2, inc_y), (3, inc_y)):
+                for k in range(3):
+                    acc[row][k] += inc * h0[k]
+            continue
+        h0 = _ramp_tail_terms(eta, 0.0, t1, a, b, width)
+        ht = _ramp_tail_terms(eta, horizon, t1, a, b, width)
+        nominal_y = sides[i] * ell
+        extremes = (-hkx, hkx, nominal_y - hky, nominal_y + hky)  # D_j of (8)-(11)
+        for row in range(4):
+            d = extremes[row]
+            inc = inc_x if row < 2 else inc_y
+            acc_row = acc[row]
+            for k in range(3):
+                acc_row[k] += d * (h0[k] - ht[k]) + inc * ht[k]
+    acc[0][0] += beyond_x
+    acc[1][0] += beyond_x
+    acc[2][0] += beyond_y
+    acc[3][0] += beyond_y
+    constants = ((x_prev - hzx), (x_prev + hzx), (y_prev - hzy), (y_prev + hzy))
+    bases = (x_prev, x_prev, y_prev, y_prev)
+    for row in range(4):
+        acc[row][2] += constants[row] * (1.0 - decay) + bases[row] * decay
+    table = np.array(acc)
+    return FeasibilityCoefficients(table[:, 0], table[:, 1], table[:, 2], math.exp(-eta * t1),
+                                   in_ds)
 
-    half_zmp = 0.5 * np.array([config.footprint_x_m, config.footprint_y_m])
-    half_kin = 0.5 * np.array([config.admissible_x_m, config.admissible_y_m])
-    sides = plan.sides[2:].astype(float)
-    alpha = np.zeros(4)
-    beta = np.zeros(4)
-    gamma = np.zeros(4)
-    inside = h0[1:] - ht[1:]  # eta int_0^{T_c} e^{-eta tau} sigma_j, j >= 1
-    for axis in range(2):
-        base = positions[0, axis]
-        nominal = sides * config.foot_separation_m if axis == 1 else np.zeros_like(sides)
-        # the current ramp (same in the bound and in the tail) and the tail's candidates
-        common = increments[0, axis] * h0[0] + increments[1:, axis] @ ht[1:]
-        for k, sign in enumerate((-1.0, 1.0)):
-            row = 2 * axis + k
-            extreme = nominal + sign * half_kin[axis]  # D_j of (8)-(11)
-            terms = common + extreme @ inside
-            alpha[row] = terms[0]
-            beta[row] = terms[1]
-            gamma[row] = (terms[2] + (base + sign * half_zmp[axis]) * (1.0 - decay)
-                          + base * decay)
-    return FeasibilityCoefficients(alpha, beta, gamma, math.exp(-eta * t1), in_ds)
+
+def linearized_bounds(
+    alpha: list[float], beta: list[float], gamma: list[float],
+    delta_lambda_min: float, delta_lambda_max: float,
+) -> tuple[list[float], list[float]]:
+    """(alpha_bar, gamma_bar) of F_est from the coefficients of F, on Python floats."""
+    lo, hi = float(delta_lambda_min), float(delta_lambda_max)
+    mid = 0.5 * (lo + hi)
+    tangent = (1.0 / mid, math.log(mid) - 1.0)  # log(dl) <= dl / mid + log(mid) - 1
+    if hi - lo > 1e-15:
+        slope = (math.log(hi) - math.log(lo)) / (hi - lo)
+        chord = (slope, math.log(lo) - slope * lo)
+    else:
+        chord = tangent
+    alpha_bar = list(alpha)
+    gamma_bar = list(gamma)
+    for row in range(4):
+        b = beta[row]
+        if b == 0.0:
+            continue
+        lower_bound = row % 2 == 0
+        slope_i, offset_i = tangent if (b > 0.0) == lower_bound else chord
+        alpha_bar[row] += b * slope_i
+        gamma_bar[row] += b * offset_i
+    return alpha_bar, gamma_bar
 
 
 def conservative_estimate(
@@ -147,23 +188,7 @@ def conservative_estimate(
     lower bound must not decrease (beta > 0: tangent, else chord), an upper bound must not
     increase (beta > 0: chord, else tangent), so F_est is inside F over the whole interval.
     """
-    lo, hi = float(delta_lambda_min), float(delta_lambda_max)
-    mid = 0.5 * (lo + hi)
-    tangent = (1.0 / mid, math.log(mid) - 1.0)  # log(dl) <= dl / mid + log(mid) - 1
-    if hi - lo > 1e-15:
-        slope = (math.log(hi) - math.log(lo)) / (hi - lo)
-        chord = (slope, math.log(lo) - slope * lo)
-    else:
-        chord = tangent
-    alpha_bar = coefficients.alpha.copy()
-    gamma_bar = coefficients.gamma.copy()
-    for row in range(4):
-        beta = coefficients.beta[row]
-        if beta == 0.0:
-            continue
-        lower_bound = row % 2 == 0
-        use_tangent = (beta > 0.0) == lower_bound
-        slope_i, offset_i = tangent if use_tangent else chord
-        alpha_bar[row] += beta * slope_i
-        gamma_bar[row] += beta * offset_i
-    return LinearBounds(alpha_bar, gamma_bar)
+    alpha_bar, gamma_bar = linearized_bounds(
+        coefficients.alpha.tolist(), coefficients.beta.tolist(), coefficients.gamma.tolist(),
+        delta_lambda_min, delta_lambda_max)
+    return LinearBounds(np.array(alpha_bar), np.array(gamma_bar))

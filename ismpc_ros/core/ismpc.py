@@ -87,6 +87,13 @@ class MpcSolution:
         return np.column_stack([sx[self._c:] + ox, sy[self._c:] + oy])
 
     @property
+    def first_footstep_in_world(self) -> tuple[float, float]:
+        """x_f^1, the target of the swing foot, as floats [m]."""
+        sx, sy = self._solutions
+        c = self._c
+        return float(sx[c]) + self._footstep_origin[0], float(sy[c]) + self._footstep_origin[1]
+
+    @property
     def zmp_trajectory_in_world(self) -> np.ndarray:
         """Planned ZMP at t_{k+1}..t_{k+C}, shape (C, 2) [m]."""
         return np.asarray(self._zmp_origin) + self._delta * np.cumsum(

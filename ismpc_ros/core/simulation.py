@@ -55,7 +55,7 @@ class TimingContext:
     in_double_support: bool
     support_touchdown_time_s: float
     swing_foot_position_in_world: np.ndarray  # (3,)
-    previous_target_in_world: np.ndarray | None  # x_f^{1|k-1}, (2,)
+    previous_target_in_world: tuple[float, float] | None  # x_f^{1|k-1} [m]
 
 
 @dataclass(frozen=True)
@@ -184,7 +184,7 @@ class ClosedLoop:
                 swing_foot_position_in_world=self.swing.position.copy(),
                 previous_target_in_world=(
                     None if self.last_solution is None
-                    else self.last_solution.footsteps_in_world[0].copy()),
+                    else self.last_solution.first_footstep_in_world),
             )
             decision = self.timing_adapter.adapt(t, plan, self.state, context)
             if decision.landing_time_s is not None and decision.landing_time_s != candidate_next:

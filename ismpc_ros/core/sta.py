@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .config import RobotConfig
-from .feasibility import conservative_estimate, feasibility_coefficients
+from .feasibility import LinearBounds, feasibility_coefficients, linearized_bounds
 from .footsteps import FootstepPlan
 from .simulation import TimingContext, TimingDecision
 
@@ -39,8 +40,8 @@ class StaProblem:
     """QP-STA data: min (dl - dl_hat)^2 s.t. a_i dl <= b_i and dl_min <= dl <= dl_max."""
 
     delta_lambda_candidate: float
-    a: np.ndarray  # (4,) feasibility rows
-    b: np.ndarray
+    a: Sequence[float]  # feasibility rows (4)
+    b: Sequence[float]
     delta_lambda_min: float
     delta_lambda_max: float
 
@@ -59,7 +60,7 @@ def solve_sta(problem: StaProblem) -> StaSolution:
     lo = problem.delta_lambda_min
     hi = problem.delta_lambda_max
     ok = True
-    for a, b in zip(problem.a.tolist(), problem.b.tolist()):
+    for a, b in zip(problem.a, problem.b):
         if a > 0.0:
             hi = min(hi, b / a)
         elif a < 0.0:
@@ -77,7 +78,7 @@ def least_violation(problem: StaProblem) -> float:
     if lo > hi:
         return hi
     points = [lo, hi]
-    a, b = problem.a.tolist(), problem.b.tolist()
+    a, b = [float(v) for v in problem.a], [float(v) for v in problem.b]
     for i in range(len(a)):
         for j in range(i + 1, len(a)):
             if a[i] != a[j]:
@@ -107,18 +108,22 @@ class StepTimingAdapter:
         eta = cfg.eta
         touchdown = context.support_touchdown_time_s
         next_landing = plan.next_landing_time_s
+        ramp_start = float(plan.landing_times_s[1])
         if context.in_double_support:
-            center = plan.sliding_region_center(t_s)
-            support = plan.positions_in_world[1]
-            single_support = next_landing - float(plan.ds_end_times_s[1])
-            eps_t = single_support + float(np.max(np.abs(center - support))) / (
-                cfg.zmp_velocity_max_mps)
+            # center of the sliding region at t_k: only the current ramp is under way
+            ramp_end = float(plan.ds_end_times_s[1])
+            sigma = min(max((t_s - ramp_start) / max(ramp_end - ramp_start, 1e-12), 0.0), 1.0)
+            (px, py), (sx, sy) = plan.positions_in_world[:2].tolist()
+            gap = max(abs((1.0 - sigma) * (px - sx)), abs((1.0 - sigma) * (py - sy)))
+            eps_t = (next_landing - ramp_end) + gap / cfg.zmp_velocity_max_mps
         elif cfg.sta_swing_time_bound:
-            target = (context.previous_target_in_world
-                      if context.previous_target_in_world is not None
-                      else plan.positions_in_world[2])
-            gap = np.abs(context.swing_foot_position_in_world[:2] - target)
-            eps_t = float(np.max(gap)) / cfg.swing_velocity_max_mps
+            if context.previous_target_in_world is not None:
+                tx, ty = context.previous_target_in_world[:2]
+            else:
+                tx, ty = plan.positions_in_world[2].tolist()
+            swing = context.swing_foot_position_in_world
+            gap = max(abs(float(swing[0]) - tx), abs(float(swing[1]) - ty))
+            eps_t = gap / cfg.swing_velocity_max_mps
         else:
             eps_t = 0.0
         dl_min = math.exp(-eta * (touchdown + cfg.step_duration_max_s - t_s))
@@ -126,29 +131,29 @@ class StepTimingAdapter:
                      math.exp(-eta * eps_t))
         if context.in_double_support:
             # the double support ramp moves with t_s^1; it may not start after t_k
-            ramp_step = next_landing - float(plan.landing_times_s[1])
-            dl_min = max(dl_min, math.exp(-eta * ramp_step))
+            dl_min = max(dl_min, math.exp(-eta * (next_landing - ramp_start)))
         return dl_min, dl_max, eps_t
 
     def problem(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
-                context: TimingContext) -> tuple[StaProblem, object]:
-        """Set up QP-STA at t_s; also returns the F_est bounds object."""
+                context: TimingContext) -> tuple[StaProblem, LinearBounds, float]:
+        """Set up QP-STA at t_s; also returns F_est and eps_t [s]."""
         cfg = self.config
         coefficients = feasibility_coefficients(t_s, plan, cfg)
         dl_min, dl_max, eps_t = self.timing_interval(t_s, plan, context)
-        lin_lo, lin_hi = min(dl_min, dl_max), max(dl_min, dl_max)
-        lin_lo = min(lin_lo, coefficients.delta_lambda)
-        lin_hi = max(lin_hi, coefficients.delta_lambda)
-        estimate = conservative_estimate(coefficients, lin_lo, lin_hi)
-        xu = state[:, 0] + state[:, 1] / cfg.eta
-        eps = (cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m)
-        ab, gb = estimate.alpha_bar, estimate.gamma_bar
+        dl_hat = coefficients.delta_lambda
+        lin_lo = min(dl_min, dl_max, dl_hat)
+        lin_hi = max(dl_min, dl_max, dl_hat)
+        ab, gb = linearized_bounds(coefficients.alpha.tolist(), coefficients.beta.tolist(),
+                                   coefficients.gamma.tolist(), lin_lo, lin_hi)
+        (xc, xv, _), (yc, yv, _) = state.tolist()
+        xu, yu = xc + xv / cfg.eta, yc + yv / cfg.eta
+        ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
         # lower bounds: ab dl + gb + eps <= xu ; upper bounds: xu <= ab dl + gb - eps
-        a = np.array([ab[0], -ab[1], ab[2], -ab[3]])
-        b = np.array([xu[0] - gb[0] - eps[0], gb[1] - eps[0] - xu[0],
-                      xu[1] - gb[2] - eps[1], gb[3] - eps[1] - xu[1]])
-        problem = StaProblem(coefficients.delta_lambda, a, b, dl_min, dl_max)
-        return problem, (estimate, eps_t)
+        problem = StaProblem(
+            dl_hat, (ab[0], -ab[1], ab[2], -ab[3]),
+            (xu - gb[0] - ex, gb[1] - ex - xu, yu - gb[2] - ey, gb[3] - ey - yu),
+            dl_min, dl_max)
+        return problem, LinearBounds(ab, gb), eps_t
 
     def adapt(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
               context: TimingContext) -> TimingDecision:
@@ -156,7 +161,7 @@ class StepTimingAdapter:
         if plan.num_candidates < 1:
             return TimingDecision(None, STATUS_NO_STEP)
         eta = self.config.eta
-        problem, (estimate, eps_t) = self.problem(t_s, plan, state, context)
+        problem, estimate, eps_t = self.problem(t_s, plan, state, context)
         started = time.perf_counter()
         solution = solve_sta(problem)
         self.last_solve_time_s = time.perf_counter() - started
@@ -172,10 +177,10 @@ class StepTimingAdapter:
             chosen, status = problem.delta_lambda_max, STATUS_STEP_EARLY
         else:
             chosen, status = least_violation(problem), STATUS_LEAST_VIOLATION
-        bounds = estimate.bounds(chosen)
+        ab, gb = estimate.alpha_bar, estimate.gamma_bar
         report = {
-            "xu_min": float(bounds[0]), "xu_max": float(bounds[1]),
-            "yu_min": float(bounds[2]), "yu_max": float(bounds[3]),
+            "xu_min": ab[0] * chosen + gb[0], "xu_max": ab[1] * chosen + gb[1],
+            "yu_min": ab[2] * chosen + gb[2], "yu_max": ab[3] * chosen + gb[3],
             "sta_delta_lambda": chosen,
             "sta_delta_lambda_candidate": problem.delta_lambda_candidate,
             "sta_interval": [problem.delta_lambda_min, problem.delta_lambda_max],

@@ -1,0 +1,136 @@
+"""Figures like the paper's Fig. 4 and Fig. 6.
+
+Fig. 4: bounds of F and F_est over two steps. Fig. 6: F_est and (x_u, y_u) at the end of the
+Sect. V-A push, with and without step timing adaptation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from .core.feasibility import conservative_estimate, feasibility_coefficients  # noqa: E402
+from .core.simulation import ClosedLoop, Push, TimingContext  # noqa: E402
+from .core.sta import StepTimingAdapter  # noqa: E402
+from .robots import load_robot  # noqa: E402
+
+PUSH = Push((97.5, -136.5), 2.7, 0.1)
+
+
+def _context(loop: ClosedLoop, t_s: float, plan) -> TimingContext:
+    return TimingContext(
+        in_double_support=plan.is_double_support(t_s),
+        support_touchdown_time_s=loop.schedule.support_touchdown_time_s,
+        swing_foot_position_in_world=loop.swing.position.copy(),
+        previous_target_in_world=(None if loop.last_solution is None
+                                  else loop.last_solution.first_footstep_in_world))
+
+
+def region_bounds(loop: ClosedLoop, adapter: StepTimingAdapter) -> tuple[np.ndarray, np.ndarray]:
+    """(F bounds, F_est bounds) at the loop's current time and plan, rows as BOUND_ROWS."""
+    t = loop.time_s
+    plan = loop.schedule.window(t)
+    coefficients = feasibility_coefficients(t, plan, loop.config)
+    dl_min, dl_max, _ = adapter.timing_interval(t, plan, _context(loop, t, plan))
+    lo = min(dl_min, dl_max, coefficients.delta_lambda)
+    hi = max(dl_min, dl_max, coefficients.delta_lambda)
+    estimate = conservative_estimate(coefficients, lo, hi)
+    return coefficients.bounds(), estimate.bounds(coefficients.delta_lambda)
+
+
+def figure_4(out: Path) -> Path:
+    """Bounds of F (solid) and F_est (dashed) over two steps of nominal HRP-4 walking."""
+    config = load_robot("hrp4")
+    adapter = StepTimingAdapter(config, enabled=False)
+    loop = ClosedLoop(config, timing_adapter=adapter)
+    times, exact, estimated = [], [], []
+    while loop.time_s < 2.0 - 1e-9:
+        if loop.time_s >= 1.0 - 1e-9:
+            f, f_est = region_bounds(loop, adapter)
+            times.append(loop.time_s)
+            exact.append(f)
+            estimated.append(f_est)
+        loop.step()
+    exact_a, est_a = np.array(exact), np.array(estimated)
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True, constrained_layout=True)
+    for axis, (ax, name) in enumerate(zip(axes, ("x", "y"))):
+        for k, color in ((2 * axis, "tab:blue"), (2 * axis + 1, "tab:red")):
+            which = "min" if k % 2 == 0 else "max"
+            ax.plot(times, exact_a[:, k], color=color, lw=1.5, label=f"{name}_u^{which} (F)")
+            ax.plot(times, est_a[:, k], color=color, lw=1.2, ls="--",
+                    label=f"{name}_u^{which} (F_est)")
+        for t_land in (1.0, 1.5):
+            ax.axvspan(t_land, t_land + config.double_support_duration_s, color="gray",
+                       alpha=0.15)
+        ax.set_ylabel(f"{name} [m]")
+        ax.legend(fontsize=8, ncol=2)
+    axes[1].set_xlabel("t [s] (shaded: double support)")
+    axes[0].set_title("HRP-4, nominal walk: bounds of F (solid) and F_est (dashed)", fontsize=10)
+    path = out / "fig4_feasibility_bounds.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_6(out: Path) -> Path:
+    """F_est and (x_u, y_u) at the end of the push, with STA and with the candidate timing."""
+    config = load_robot("hrp4")
+    adapter = StepTimingAdapter(config, enabled=True)
+    loop = ClosedLoop(config, timing_adapter=adapter)
+    end = PUSH.end_s
+    while loop.time_s < end - 1e-9:
+        loop.step(PUSH)
+    xu = loop.state[:, 0] + loop.state[:, 1] / config.eta
+    # the adaptation of this tick, as the loop would make it before IS-MPC runs
+    t = loop.time_s
+    plan = loop.schedule.window(t)
+    decision = adapter.adapt(t, plan, loop.state, _context(loop, t, plan))
+    if decision.landing_time_s is not None:
+        loop.schedule.shift_next_landing(decision.landing_time_s, plan.is_double_support(t))
+    _, with_sta = region_bounds(loop, adapter)
+    plan = loop.schedule.window(t)
+    adapted_landing = plan.next_landing_time_s
+    chosen = loop.mpc.solve(t, plan, loop.state)
+    footsteps = np.vstack([plan.positions_in_world[:2],
+                           chosen.footsteps_in_world[:max(chosen.num_footsteps_in_horizon, 1)]])
+    # the same state with the candidate timing (t_s^1 = 3.0 s): the loop is not stepped again
+    loop.schedule.shift_next_landing(3.0, plan.is_double_support(loop.time_s))
+    _, without_sta = region_bounds(loop, adapter)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 8), constrained_layout=True)
+    panels = ((axes[0], with_sta, f"with STA: t_s^1 = {adapted_landing:.3f} s"),
+              (axes[1], without_sta, "without STA: t_s^1 = 3.000 s"))
+    dz = config.footprint_x_m
+    for ax, bounds, title in panels:
+        ax.add_patch(Rectangle((bounds[0], bounds[2]), bounds[1] - bounds[0],
+                               bounds[3] - bounds[2], fill=True, alpha=0.25, color="tab:green",
+                               label="F_est"))
+        for x, y in footsteps:
+            ax.add_patch(Rectangle((x - dz / 2, y - dz / 2), dz, dz, fill=False,
+                                   edgecolor="magenta", lw=1.2))
+        inside = bounds[0] <= xu[0] <= bounds[1] and bounds[2] <= xu[1] <= bounds[3]
+        ax.plot(xu[0], xu[1], "o", color="black" if inside else "red", ms=7,
+                label=f"(x_u, y_u) {'inside' if inside else 'OUTSIDE'}")
+        ax.set_title(f"HRP-4, end of the push (t = {end:.1f} s), {title}", fontsize=10)
+        ax.set_aspect("equal")
+        ax.set_xlim(footsteps[0, 0] - 0.15, footsteps[-1, 0] + 0.15)
+        ax.set_ylim(-0.3, 0.25)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.legend(fontsize=8, loc="upper left")
+    path = out / "fig6_push_feasibility.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def draw_all(out_dir: str | Path) -> list[Path]:
+    """Draw every figure into out_dir."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return [figure_4(out), figure_6(out)]
