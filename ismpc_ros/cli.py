@@ -58,6 +58,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="override a parameter of the params file (repeatable)")
     sw.add_argument("--json", metavar="OUT", help="write the interval and every run as JSON")
 
+    rep = sub.add_parser("reproduce", help="sweep a section of the paper, table beside its own")
+    rep.add_argument("--section", default="V-A", help="V-A (default)")
+    rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a parameter of the params file (repeatable)")
+    rep.add_argument("--json", metavar="OUT", help="also write the table as JSON")
+
     fig = sub.add_parser("figures", help="draw the paper-like figures (Fig. 4, Fig. 6)")
     fig.add_argument("--out", default="doc/figures", metavar="DIR")
 
@@ -173,6 +179,20 @@ def main(argv: list[str] | None = None) -> int:
             return _simulate(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "reproduce":
+            from .sweep import SECTIONS, format_reproduction, reproduce
+
+            if args.section not in SECTIONS:
+                raise ConfigError("section", args.section,
+                                  f"must be one of {', '.join(SECTIONS)}")
+            overrides = parse_overrides(args.set)
+            load_robot(SECTIONS[args.section]["robot"], overrides)
+            report = reproduce(args.section, overrides)
+            print(format_reproduction(report))
+            if args.json:
+                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+                Path(args.json).write_text(json.dumps(report, indent=2))
+            return 0
         if args.command == "figures":
             from .figures import draw_all
 

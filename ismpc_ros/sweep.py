@@ -103,3 +103,76 @@ def sweep(spec: SweepSpec, workers: int = 2, progress: bool = True) -> dict[str,
         "runs": runs,
         "wall_time_s": time.perf_counter() - started,
     }
+
+
+#: the paper's push ranges [N]: (section, controller, axis) -> (min, max)
+PAPER_RANGES: dict[tuple[str, str, str], tuple[float, float]] = {
+    ("V-A", "ismpc-sta", "x"): (-260.0, 304.2),
+    ("V-A", "ismpc-sta", "y"): (-273.0, 124.8),
+    ("V-A", "ismpc", "x"): (-136.5, 144.2),
+    ("V-A", "ismpc", "y"): (-93.6, 97.5),
+}
+
+#: what each section of the paper sweeps: robot, controllers, push time, footprint
+SECTIONS: dict[str, dict[str, Any]] = {
+    "V-A": {"robot": "hrp4", "controllers": ("ismpc-sta", "ismpc"), "push_time_s": 2.7,
+            "footprint_m": None},
+}
+
+
+def reproduce(section: str, overrides: dict[str, object] | None = None,
+              workers: int = 2) -> dict[str, Any]:
+    """Sweep every controller and axis of a section of the paper; rows beside the paper's."""
+    setup = SECTIONS[section]
+    rows = []
+    for controller in setup["controllers"]:
+        for axis in ("x", "y"):
+            spec = SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
+                             setup["footprint_m"], tuple(sorted((overrides or {}).items())))
+            result = sweep(spec, workers=workers)
+            paper = PAPER_RANGES.get((section, controller, axis))
+            rows.append({"controller": controller, "axis": axis,
+                         "interval_n": result["interval_n"], "paper_n": paper,
+                         "runs": len(result["runs"]), "wall_time_s": result["wall_time_s"]})
+    return {"section": section, "overrides": dict(overrides or {}), "rows": rows,
+            "ratios": _ratios(rows, setup["controllers"])}
+
+
+def _ratios(rows: list[dict[str, Any]], controllers: tuple[str, ...]) -> dict[str, Any]:
+    """Width of each controller's interval over the last controller's (the baseline)."""
+    base = controllers[-1]
+    width = {(r["controller"], r["axis"]): r["interval_n"][1] - r["interval_n"][0] for r in rows}
+    paper = {(r["controller"], r["axis"]): (r["paper_n"][1] - r["paper_n"][0])
+             if r["paper_n"] else None for r in rows}
+    out: dict[str, Any] = {}
+    for controller in controllers[:-1]:
+        for axis in ("x", "y"):
+            ours = width[(controller, axis)] / width[(base, axis)]
+            theirs = (paper[(controller, axis)] / paper[(base, axis)]
+                      if paper[(controller, axis)] and paper[(base, axis)] else None)
+            out[f"{controller}/{base} {axis}"] = {"ours": ours, "paper": theirs}
+    return out
+
+
+def format_reproduction(report: dict[str, Any]) -> str:
+    """The comparison table of a reproduction."""
+    lines = [f"Sect. {report['section']} push ranges (bisection to 1 N)"
+             + (f", overrides {report['overrides']}" if report["overrides"] else ""),
+             f"  {'controller':<12}{'axis':<6}{'ours [N]':>22}{'paper [N]':>22}"
+             f"{'min diff':>10}{'max diff':>10}"]
+    for row in report["rows"]:
+        lo, hi = row["interval_n"]
+        paper = row["paper_n"]
+        if paper:
+            dlo = 100.0 * (lo - paper[0]) / abs(paper[0])
+            dhi = 100.0 * (hi - paper[1]) / abs(paper[1])
+            ptxt, dtxt = f"[{paper[0]:.1f}, {paper[1]:.1f}]", f"{-dlo:+9.1f}%{dhi:+9.1f}%"
+        else:
+            ptxt, dtxt = "-", ""
+        lines.append(f"  {row['controller']:<12}{row['axis']:<6}{f'[{lo:.1f}, {hi:.1f}]':>22}"
+                     f"{ptxt:>22} {dtxt}")
+    for name, ratio in report["ratios"].items():
+        theirs = f"{ratio['paper']:.2f}" if ratio["paper"] else "-"
+        lines.append(f"  range ratio {name}: ours {ratio['ours']:.2f}, paper {theirs}")
+    lines.append("  (diff: how much wider (+) or narrower (-) our bound is than the paper's)")
+    return "\n".join(lines)
