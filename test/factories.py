@@ -215,3 +215,176 @@ def record_plan(record: dict[str, Any], chosen: bool) -> tuple[np.ndarray, ...]:
         num_in = record["num_footsteps_in_horizon"]
         positions[2:2 + num_in] = np.asarray(record["chosen_footsteps"], float)[:num_in]
     return positions, sides, landing, ds_end
+
+
+# --- the feasibility region of Prop. 1 by quadrature ------------------------------------------
+def sigma_eq2(t_s: float, start_s: float, end_s: float) -> float:
+    """sigma(t, t_i, t_f) = (rho(t - t_i) - rho(t - t_f)) / (t_f - t_i), eq. (2); rho the ramp."""
+
+    def rho(t: float) -> float:
+        return t if t > 0.0 else 0.0
+
+    return (rho(t_s - start_s) - rho(t_s - end_s)) / (end_s - start_s)
+
+
+def feasibility_bounds_quadrature(
+    config: RobotConfig, t_s: float, positions: np.ndarray, sides: np.ndarray,
+    landing_s: np.ndarray, ds_end_s: np.ndarray,
+) -> np.ndarray:
+    """(x_u^m, x_u^M, y_u^m, y_u^M) of eqs. (6)-(11) at t_s by numerical quadrature.
+
+    Inside the horizon the ZMP bounds are x^{-1} + (x^0 - x^{-1}) sigma_0 -+ d_z / 2
+    + sum_{j >= 1, t_s^j < t + T_c} D_j sigma_j with D_j = -+ d_a,x / 2 in x and
+    s_j ell -+ d_a,y / 2 in y; the anticipative tail integrates the center of the sliding region
+    of the candidate footsteps (eq. (1) read piecewise) from T_c to the last footstep's end of
+    double support, beyond which the center stays on the last footstep. Times relative to t_s.
+    """
+    eta, horizon = config.eta, config.horizon_s
+    positions = np.asarray(positions, dtype=float)
+    starts = np.asarray(landing_s, dtype=float)[1:] - t_s  # ramps j = 0..N
+    ends = np.asarray(ds_end_s, dtype=float)[1:] - t_s
+    kinks = [float(k) for k in (*starts, *ends) if np.isfinite(k)]
+    inside_steps = [j for j in range(1, len(starts)) if starts[j] < horizon]
+    half_zmp = (0.5 * config.footprint_x_m, 0.5 * config.footprint_y_m)
+    half_kin = (0.5 * config.admissible_x_m, 0.5 * config.admissible_y_m)
+    last_s = max(horizon, *kinks)
+    out = np.empty(4)
+    for axis in range(2):
+        def center(tau: float, axis: int = axis) -> float:
+            return region_center_eq1(positions, landing_s, ds_end_s, t_s + tau)[axis]
+
+        tail = weighted_integral(eta, center, horizon, last_s, kinks)
+        tail += math.exp(-eta * last_s) * positions[-1, axis]
+        for k, sign in enumerate((-1.0, 1.0)):
+            steps = []
+            for j in inside_steps:
+                nominal = sides[j + 1] * config.foot_separation_m if axis == 1 else 0.0
+                steps.append((nominal + sign * half_kin[axis], starts[j], ends[j]))
+
+            def bound(tau: float, axis: int = axis, sign: float = sign,
+                      steps: list = steps) -> float:
+                value = (positions[0, axis] + (positions[1, axis] - positions[0, axis])
+                         * sigma_eq2(tau, starts[0], ends[0]) + sign * half_zmp[axis])
+                for step, start, end in steps:
+                    value += step * sigma_eq2(tau, start, end)
+                return value
+
+            out[2 * axis + k] = weighted_integral(eta, bound, 0.0, horizon, kinks) + tail
+    return out
+
+
+# --- plans for the feasibility and STA tests --------------------------------------------------
+def walk_windows(
+    config: RobotConfig, duration_s: float, velocity_mps: tuple[float, float] | None = None,
+    first_support_side: int = -1,
+) -> list[tuple[float, FootstepPlan, np.ndarray]]:
+    """(t_k, plan, state) of every tick of a nominal closed-loop walk (the plan IS-MPC saw)."""
+    loop = ClosedLoop(config, velocity_mps, first_support_side=first_support_side)
+    out = []
+    for _ in range(int(round(duration_s / config.sampling_time_s))):
+        t = loop.time_s
+        state = loop.state.copy()
+        record = loop.step()
+        assert "fell" not in record, record["fell"]
+        out.append((t, loop.schedule.window(t), state))  # the window of this tick
+    return out
+
+
+def perturbed_plan_arrays(
+    rng: np.random.Generator, config: RobotConfig, plan: FootstepPlan, spread: float = 0.95,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A random plan with the sides of `plan`: kinematically admissible footsteps, random timing.
+
+    Each footstep j >= 0 lies within `spread` of the kinematic region (3) around x^{j-1} (with
+    s_j ell in y); every step lasts U(T_s_min, T_s_max) with a double support fraction U(0.25,
+    0.55); t_s^0 is kept.
+    """
+    positions, sides, landing, ds_end = plan_arrays(plan)
+    half_kin = 0.5 * np.array([config.admissible_x_m, config.admissible_y_m])
+    for i in range(1, len(sides)):
+        nominal = np.array([0.0, sides[i] * config.foot_separation_m])
+        positions[i] = positions[i - 1] + nominal + spread * half_kin * rng.uniform(-1, 1, 2)
+    for i in range(1, len(sides)):
+        duration = rng.uniform(config.step_duration_min_s, config.step_duration_max_s)
+        ds_end[i] = landing[i] + rng.uniform(0.25, 0.55) * duration
+        if i + 1 < len(sides):
+            landing[i + 1] = landing[i] + duration
+    previous = rng.uniform(config.step_duration_min_s, config.step_duration_max_s)
+    landing[0] = landing[1] - previous
+    ds_end[0] = landing[0] + 0.4 * previous
+    return positions, sides, landing, ds_end
+
+
+def random_time_in_phase(rng: np.random.Generator, landing: np.ndarray, ds_end: np.ndarray,
+                         double_support: bool) -> float:
+    """A random t_k in the double (or single) support of the current step, off the ends."""
+    lo, hi = (landing[1], ds_end[1]) if double_support else (ds_end[1], landing[2])
+    return float(lo + (hi - lo) * rng.uniform(0.02, 0.98))
+
+
+# --- QP-MPC versus Prop. 1 ---------------------------------------------------------------------
+def schedule_of(config: RobotConfig, plan: FootstepPlan):
+    """A fresh GaitSchedule (no generator) holding exactly the footsteps of a plan."""
+    from ismpc_ros.core.candidate_generator import CandidateFootstep
+    from ismpc_ros.core.gait import GaitSchedule
+
+    footsteps = [CandidateFootstep(float(p[0]), float(p[1]), int(s), float(ts), float(te))
+                 for p, s, ts, te in zip(plan.positions_in_world, plan.sides,
+                                         plan.landing_times_s, plan.ds_end_times_s)]
+    schedule = GaitSchedule(config, footsteps[0], footsteps[1])
+    schedule.set_candidates(footsteps[2:], keep_next=False)
+    return schedule
+
+
+def state_with(center: np.ndarray, xu: np.ndarray, eta: float) -> np.ndarray:
+    """LIP state (2, 3): CoM and ZMP at `center`, velocity such that x_c + xdot_c / eta = xu."""
+    state = np.zeros((2, 3))
+    state[:, 0] = center
+    state[:, 2] = center
+    state[:, 1] = eta * (np.asarray(xu, dtype=float) - center)
+    return state
+
+
+def discretization_margins(
+    config: RobotConfig, t: float, plan: FootstepPlan, zmp: np.ndarray
+) -> np.ndarray:
+    """Per row (x^m, x^M, y^m, y^M): how far QP-MPC's feasible interval may differ from F.
+
+    QP-MPC constrains the ZMP at t_{k+1}..t_{k+C} only, linear in between, starting from the
+    given ZMP z_0. Taking the ZMP samples on an extreme trajectory x_z^{m/M} of (8)-(11) shows
+    that the QP reaches the bound of F but for
+      (i)  the first interval, where the ZMP goes from z_0 instead of from x_z^{m/M}(t_k):
+           |z_0 - x_z^{m/M}(0)| (1 - (1 - e^{-eta delta}) / (eta delta)) ~ eta delta / 2 |.|;
+      (ii) every kink of x_z^{m/M} between two samples, where the chord between the samples
+           leaves the kinked trajectory by at most |slope change| delta / 4, over delta:
+           eta e^{-eta (tau_kink - delta)} |slope change| delta^2 / 8.
+    So the QP's interval is inside F widened by (ii) and contains F shrunk by (i) + (ii).
+    Returns the two terms, shape (2, 4).
+    """
+    eta, delta, horizon = config.eta, config.sampling_time_s, config.horizon_s
+    positions = plan.positions_in_world
+    starts = plan.landing_times_s[1:] - t
+    ends = plan.ds_end_times_s[1:] - t
+    half_zmp = 0.5 * np.array([config.footprint_x_m, config.footprint_y_m])
+    half_kin = 0.5 * np.array([config.admissible_x_m, config.admissible_y_m])
+    first = 1.0 - (1.0 - math.exp(-eta * delta)) / (eta * delta)
+    out = np.zeros((2, 4))
+    for row in range(4):
+        axis, sign = row // 2, (-1.0, 1.0)[row % 2]
+        increment = positions[1, axis] - positions[0, axis]
+        start = positions[0, axis] + increment * sigma_eq2(0.0, starts[0], ends[0])
+        out[0, row] = abs(zmp[axis] - (start + sign * half_zmp[axis])) * first
+        for j in range(len(starts)):
+            if j == 0:
+                height = increment
+            elif starts[j] < horizon:
+                nominal = plan.sides[j + 1] * config.foot_separation_m if axis else 0.0
+                height = nominal + sign * half_kin[axis]
+            else:
+                continue
+            slope = abs(height) / (ends[j] - starts[j])
+            for kink in (starts[j], ends[j]):
+                if 0.0 < kink < horizon:
+                    out[1, row] += (eta * math.exp(-eta * max(kink - delta, 0.0)) * slope
+                                    * delta ** 2 / 8.0)
+    return out

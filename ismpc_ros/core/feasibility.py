@@ -72,7 +72,7 @@ def _ramp_tail_terms(eta: float, x: float, t1: float, a: float, b: float,
     case (x before, inside or after the ramp) is the one at the plan's own t1.
     """
     start = t1 + a
-    if x <= start:
+    if x < start:  # x == start: the inside case, same value, slope of an earlier landing
         return math.exp(-eta * a) * (-math.expm1(-eta * width) / (eta * width)), 0.0, 0.0
     if x < t1 + b:
         ex = math.exp(-eta * x)
