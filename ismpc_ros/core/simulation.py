@@ -22,7 +22,8 @@ from .config import RobotConfig
 from .errors import ConfigError
 from .footsteps import RIGHT, FootstepPlan
 from .gait import GaitSchedule
-from .ismpc import IsMpc, MpcSolution
+from .gait_generator import GaitGenerator
+from .ismpc import MpcSolution
 from .lip import LipModel, divergent_component
 from .swing import SwingFoot
 
@@ -124,7 +125,12 @@ def plant_step(
 
 
 class ClosedLoop:
-    """IS-MPC (with an optional timing adapter) walking the LIP plant."""
+    """IS-MPC (with an optional timing adapter) walking the LIP plant.
+
+    It composes what the nodes run separately: the footstep schedule (footstep_plan_node), the
+    timing adapter (sta_node), the gait generator (gait_generator_node) and the plant
+    (lip_plant_node), in the order of one control cycle.
+    """
 
     def __init__(
         self,
@@ -139,24 +145,27 @@ class ClosedLoop:
         self.generator = VelocityFootstepGenerator(config, velocity_mps)
         self.schedule = GaitSchedule.standing_start(config, self.generator,
                                                     first_support_side=first_support_side)
-        self.mpc = IsMpc(config, backend)
+        self.gait = GaitGenerator(config, standing_feet(self.schedule), first_support_side,
+                                  backend)
+        self.mpc = self.gait.mpc
         self.timing_adapter = timing_adapter
         self.state = np.zeros((2, 3))  # CoM and ZMP at the midpoint between the feet, at rest
-        support = self.schedule.support
-        half = 0.5 * config.foot_separation_m
-        self.feet = {
-            support.side: np.array([support.x_m, support.y_m, 0.0]),
-            -support.side: np.array([0.0, -support.side * half, 0.0]),
-        }
-        self.swing = SwingFoot(self.feet[-support.side], config.swing_height_m,
-                               config.swing_velocity_max_mps)
-        self.last_solution: MpcSolution | None = None
         self.tick = 0
 
     @property
     def time_s(self) -> float:
         """Current time t_k = k delta [s]."""
         return self.tick * self.config.sampling_time_s
+
+    @property
+    def swing(self) -> SwingFoot:
+        """The swing foot of the current step."""
+        return self.gait.swing
+
+    @property
+    def last_solution(self) -> MpcSolution | None:
+        """The last IS-MPC solution found."""
+        return self.gait.last_solution
 
     def step(self, push: Push | None = None,
              on_solution: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
@@ -165,13 +174,9 @@ class ClosedLoop:
         t = self.time_s
         record: dict[str, Any] = {"t": round(t, 9)}
         if self.schedule.landing_due(t):
-            landed_side = self.schedule.upcoming[0].side
-            self.swing.land(self.swing.position[:2])
-            self.feet[landed_side] = self.swing.position.copy()
-            self.schedule.land(*self.swing.position[:2])
-            self.swing = SwingFoot(self.feet[-landed_side], cfg.swing_height_m,
-                                   cfg.swing_velocity_max_mps)
-            record["landed"] = landed_side
+            landed = self.gait.land()
+            self.schedule.land(landed[0], landed[1])
+            record["landed"] = self.gait.support_side
         plan = self.schedule.window(t)
         candidate_next = plan.next_landing_time_s
         in_ds = plan.is_double_support(t)
@@ -181,10 +186,8 @@ class ClosedLoop:
             context = TimingContext(
                 in_double_support=in_ds,
                 support_touchdown_time_s=self.schedule.support_touchdown_time_s,
-                swing_foot_position_in_world=self.swing.position.copy(),
-                previous_target_in_world=(
-                    None if self.last_solution is None
-                    else self.last_solution.first_footstep_in_world),
+                swing_foot_position_in_world=self.gait.swing.position.copy(),
+                previous_target_in_world=self.gait.previous_target_in_world,
             )
             decision = self.timing_adapter.adapt(t, plan, self.state, context)
             if decision.landing_time_s is not None and decision.landing_time_s != candidate_next:
@@ -192,32 +195,9 @@ class ClosedLoop:
                 plan = self.schedule.window(t)
         sta_time = time.perf_counter() - sta_started
 
-        solution = self.mpc.solve(t, plan, self.state)
-        xu = divergent_component(self.state, cfg.eta)
-        record.update({
-            "com": self.state[:, 0].tolist(),
-            "com_velocity": self.state[:, 1].tolist(),
-            "zmp": self.state[:, 2].tolist(),
-            "x_u": float(xu[0]),
-            "y_u": float(xu[1]),
-            "double_support": in_ds,
-            "previous_footstep": plan.positions_in_world[0].tolist(),
-            "support_footstep": plan.positions_in_world[1].tolist(),
-            "support_side": int(plan.sides[1]),
-            "support_ramp_s": [float(plan.landing_times_s[1]), float(plan.ds_end_times_s[1])],
-            "candidates": [
-                [float(p[0]), float(p[1]), int(s), float(ts), float(te)]
-                for p, s, ts, te in zip(plan.positions_in_world[2:], plan.sides[2:],
-                                        plan.landing_times_s[2:], plan.ds_end_times_s[2:])
-            ],
-            "candidate_next_landing_s": candidate_next,
-            "adapted_next_landing_s": plan.next_landing_time_s,
-            "swing_foot": self.swing.position.tolist(),
-            "qp_status": solution.status,
-            "qp_build_time_s": solution.build_time_s,
-            "qp_solve_time_s": solution.solve_time_s,
-            "num_footsteps_in_horizon": solution.num_footsteps_in_horizon,
-        })
+        solution = self.gait.solve(t, plan, self.state)
+        record.update(tick_record(cfg, self.state, plan, in_ds, candidate_next, solution,
+                                  self.gait.swing.position))
         if decision is not None:
             record["sta_status"] = decision.status
             record["sta_time_s"] = sta_time
@@ -225,23 +205,69 @@ class ClosedLoop:
         if not solution.found:
             record["fell"] = f"IS-MPC QP failed ({solution.status})"
             return record
-        record["chosen_footsteps"] = (
-            solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)].tolist())
-        record["next_zmp"] = solution.zmp_trajectory_in_world[0].tolist()
-        self.last_solution = solution
         if on_solution is not None:
             on_solution(record)
 
-        self.swing.advance(t, t + cfg.sampling_time_s, float(plan.ds_end_times_s[1]),
-                           plan.next_landing_time_s, solution.footsteps_in_world[0])
+        self.gait.advance_swing(t, plan, solution)
         self.state = plant_step(self.lip, self.state, solution.zmp_velocity_mps, t,
                                 cfg.sampling_time_s, push)
         self.tick += 1
-        gap = np.abs(self.state[:, 0] - self.state[:, 2])
-        if np.max(gap) > cfg.divergence_threshold_m or not np.all(np.isfinite(self.state)):
-            record["fell"] = (f"CoM diverged from the ZMP by {np.max(gap):.3f} m "
-                              f"(> {cfg.divergence_threshold_m:g} m)")
+        failure = divergence(cfg, self.state)
+        if failure:
+            record["fell"] = failure
         return record
+
+
+def standing_feet(schedule: GaitSchedule) -> dict[int, np.ndarray]:
+    """Both feet on the ground at the start of a walk: the support one and the other."""
+    support, previous = schedule.support, schedule.previous
+    return {support.side: np.array([support.x_m, support.y_m, 0.0]),
+            previous.side: np.array([previous.x_m, previous.y_m, 0.0])}
+
+
+def divergence(config: RobotConfig, state: np.ndarray) -> str | None:
+    """The failure message when the CoM has diverged from the ZMP (None otherwise)."""
+    gap = np.abs(state[:, 0] - state[:, 2])
+    if np.max(gap) > config.divergence_threshold_m or not np.all(np.isfinite(state)):
+        return (f"CoM diverged from the ZMP by {np.max(gap):.3f} m "
+                f"(> {config.divergence_threshold_m:g} m)")
+    return None
+
+
+def tick_record(config: RobotConfig, state: np.ndarray, plan: FootstepPlan, in_ds: bool,
+                candidate_next_landing_s: float, solution: MpcSolution,
+                swing_position: np.ndarray) -> dict[str, Any]:
+    """The run.json record of one IS-MPC tick (without the STA part)."""
+    xu = divergent_component(state, config.eta)
+    record: dict[str, Any] = {
+        "com": state[:, 0].tolist(),
+        "com_velocity": state[:, 1].tolist(),
+        "zmp": state[:, 2].tolist(),
+        "x_u": float(xu[0]),
+        "y_u": float(xu[1]),
+        "double_support": in_ds,
+        "previous_footstep": plan.positions_in_world[0].tolist(),
+        "support_footstep": plan.positions_in_world[1].tolist(),
+        "support_side": int(plan.sides[1]),
+        "support_ramp_s": [float(plan.landing_times_s[1]), float(plan.ds_end_times_s[1])],
+        "candidates": [
+            [float(p[0]), float(p[1]), int(s), float(ts), float(te)]
+            for p, s, ts, te in zip(plan.positions_in_world[2:], plan.sides[2:],
+                                    plan.landing_times_s[2:], plan.ds_end_times_s[2:])
+        ],
+        "candidate_next_landing_s": candidate_next_landing_s,
+        "adapted_next_landing_s": plan.next_landing_time_s,
+        "swing_foot": np.asarray(swing_position).tolist(),
+        "qp_status": solution.status,
+        "qp_build_time_s": solution.build_time_s,
+        "qp_solve_time_s": solution.solve_time_s,
+        "num_footsteps_in_horizon": solution.num_footsteps_in_horizon,
+    }
+    if solution.found:
+        record["chosen_footsteps"] = (
+            solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)].tolist())
+        record["next_zmp"] = solution.zmp_trajectory_in_world[0].tolist()
+    return record
 
 
 def simulate(

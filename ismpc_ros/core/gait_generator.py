@@ -1,0 +1,68 @@
+"""The gait generator: IS-MPC plus the feet, one sampling interval at a time.
+
+This is what the gait_generator node runs every delta and what the closed loop composes with the
+footstep schedule, the timing adapter and the plant: it keeps the feet (the support foot on the
+ground, the swing foot moving toward the footstep IS-MPC chose), solves IS-MPC for the plan it is
+given, and gives the timing adapter the swing state it needs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import RobotConfig
+from .footsteps import FootstepPlan
+from .ismpc import IsMpc, MpcSolution
+from .swing import SwingFoot
+
+
+class GaitGenerator:
+    """IS-MPC and the two feet of one walk."""
+
+    def __init__(self, config: RobotConfig, feet_in_world: dict[int, np.ndarray],
+                 support_side: int, backend: str | None = None) -> None:
+        self.config = config
+        self.mpc = IsMpc(config, backend)
+        #: position (x, y, z) of each foot by side (+1 left, -1 right) [m]
+        self.feet = {side: np.asarray(p, dtype=float).copy() for side, p in feet_in_world.items()}
+        self.support_side = support_side
+        self.swing = self._new_swing()
+        self.last_solution: MpcSolution | None = None
+
+    def _new_swing(self) -> SwingFoot:
+        cfg = self.config
+        return SwingFoot(self.feet[-self.support_side], cfg.swing_height_m,
+                         cfg.swing_velocity_max_mps)
+
+    @property
+    def swing_side(self) -> int:
+        """Side of the foot that swings in the current step."""
+        return -self.support_side
+
+    @property
+    def previous_target_in_world(self) -> tuple[float, float] | None:
+        """x_f^{1|k-1}: the footstep of the last IS-MPC solution (None before the first)."""
+        return None if self.last_solution is None else self.last_solution.first_footstep_in_world
+
+    def land(self) -> np.ndarray:
+        """The swing foot touches down where it is; it becomes the support foot."""
+        side = self.swing_side
+        self.swing.land(self.swing.position[:2])
+        self.feet[side] = self.swing.position.copy()
+        self.support_side = side
+        self.swing = self._new_swing()
+        return self.feet[side]
+
+    def solve(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
+        """IS-MPC at t_s; remembers the solution when one is found."""
+        solution = self.mpc.solve(t_s, plan, state)
+        if solution.found:
+            self.last_solution = solution
+        return solution
+
+    def advance_swing(self, t_s: float, plan: FootstepPlan, solution: MpcSolution) -> None:
+        """Move the swing foot over [t_s, t_s + delta] toward the chosen footstep."""
+        self.swing.advance(t_s, t_s + self.config.sampling_time_s,
+                           float(plan.ds_end_times_s[1]), plan.next_landing_time_s,
+                           np.asarray(solution.first_footstep_in_world))
+        self.feet[self.swing_side] = self.swing.position.copy()
