@@ -11,6 +11,10 @@ PACKAGE_NAME = 'ismpc_ros'
 # Add new nodes here, one 'name = module:function' entry each.
 CONSOLE_SCRIPTS = [
     'ismpc = ismpc_ros.cli:main',
+    'footstep_plan_node = ismpc_ros.nodes.footstep_plan_node:main',
+    'sta_node = ismpc_ros.nodes.sta_node:main',
+    'gait_generator_node = ismpc_ros.nodes.gait_generator_node:main',
+    'lip_plant_node = ismpc_ros.nodes.lip_plant_node:main',
 ]
 
 _HERE = os.path.dirname(os.path.abspath(__file__))

@@ -1,6 +1,5 @@
-"""Conversions between ROS 2 messages and ``ismpc_ros.core`` types.
+"""Conversions between ROS 2 messages and ismpc_ros.core types.
 
-This package is the only place where ROS message classes meet the ROS-free
-core: it will hold the functions that turn incoming messages into core types
-and core results back into outgoing messages (filled in by later work).
+Every conversion is a pair of plain functions (core -> message, message -> core), round-trip
+tested; nodes call them and stay thin. Only standard message packages are used.
 """

@@ -83,6 +83,20 @@ class FootstepPlan:
                 raise PlanError("double support lasts beyond the next footstep", i - 1)
         return self
 
+    def retimed(self, next_landing_time_s: float, in_double_support: bool) -> FootstepPlan:
+        """The plan with t_s^1 moved to next_landing_time_s [s].
+
+        Later timestamps shift by the same amount and, in double support, so does the current
+        ramp: the convention of GaitSchedule.shift_next_landing.
+        """
+        shift = float(next_landing_time_s) - self.next_landing_time_s
+        first = 1 if in_double_support else 2
+        landing = self.landing_times_s.copy()
+        ds_end = self.ds_end_times_s.copy()
+        landing[first:] += shift
+        ds_end[first:] += shift
+        return FootstepPlan(self.positions_in_world, self.sides, landing, ds_end)
+
     def is_double_support(self, t_s: float) -> bool:
         """True when t_s lies in the double support of the current step j = 0."""
         return bool(t_s < self.ds_end_times_s[1])

@@ -1,0 +1,908 @@
+r"""Bag I/O: MCAP files in rosbag2's layout (Jazzy), written and read without rosbag2_py.
+
+Layout written by :class:`BagWriter`, mirroring ``rosbag2_storage_mcap`` of ROS 2 Jazzy:
+
+- MCAP profile ``ros2``; chunked, with message indexes and a summary (schemas, channels,
+  statistics, chunk and metadata indexes) so readers can seek. Chunk compression is
+  ``none`` by default, as rosbag2's MCAP plugin does (``zstd`` and ``lz4`` on request).
+- One Schema per message type, named ``pkg/msg/Name``, encoding ``ros2msg``: the type's
+  ``.msg`` text followed by every dependency once, depth first in sorted order, each as
+  ``"\n" + "=" * 80 + "\nMSG: pkg/Name\n" + text`` (rosbag2_cpp's
+  LocalMessageDefinitionSource). Types without a ``.msg`` file fall back to ``ros2idl``.
+- One Channel per topic, message encoding ``cdr``, metadata ``offered_qos_profiles`` (a
+  YAML list of QoS profiles with policy names, metadata version 9) and ``topic_type_hash``
+  (the RIHS01 hash of the type, from the ``.json`` type description installed beside the
+  ``.msg``).
+- A Metadata record named ``rosbag2`` with key ``serialized_metadata`` holding the bag's
+  metadata.yaml content (without the ``rosbag2_bagfile_information`` root key), written once
+  when the bag opens and again, complete, when it closes (readers take the last one).
+  Optionally the bag is a directory with ``metadata.yaml`` beside ``<name>_0.mcap``.
+
+:class:`BagReader` reads that layout and other ``ros2`` MCAP files (rosbag2 of any distro,
+the Go and C++ MCAP libraries, rosbags), decoding messages with rclpy where the type's
+Python module can be imported and yielding raw CDR bytes otherwise.
+"""
+
+from __future__ import annotations
+
+import heapq
+import importlib
+import importlib.util
+import json
+import os
+import re
+import sys
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from functools import cache
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import yaml
+
+#: rosbag2 metadata version written (Jazzy's: QoS policies as names, QoS as YAML lists).
+METADATA_VERSION = 9
+#: Distro written into the metadata: the ROS 2 wheels of this package are Jazzy's.
+ROS_DISTRO = "jazzy"
+#: The MCAP C++ library's default chunk size, which rosbag2 keeps.
+DEFAULT_CHUNK_SIZE = 768 * 1024
+#: Starting time rosbag2 records for a bag without messages (time_point::max()).
+NO_MESSAGES_START = 2**63 - 1
+
+SEPARATOR = "=" * 80
+_MAX_DEPTH = 50  # ROSBAG2_CPP_LOCAL_MESSAGE_DEFINITION_SOURCE_MAX_RECURSION_DEPTH
+
+BUILTIN_TYPES = frozenset({
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+    "int32", "uint32", "int64", "uint64", "string", "wstring",
+})
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_IDL_INCLUDE_RE = re.compile(r'(?:^|\n)#include\s+(?:"|<)([a-zA-Z0-9_/]+)\.idl(?:"|>)')
+
+
+class BagError(Exception):
+    """A bag that cannot be written or read as asked."""
+
+
+# --------------------------------------------------------------------------- type names
+
+
+def normalize_type(type_name: str) -> str:
+    """``pkg/msg/Name`` for ``pkg/msg/Name`` or ``pkg/Name``.
+
+    Raises:
+        ValueError: not a ROS interface type name.
+
+    """
+    parts = str(type_name).strip().split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(_NAME_RE.match(p) for p in parts):
+        raise ValueError(f"not a ROS message type name: {type_name!r}")
+    return "/".join(parts)
+
+
+def is_message(value: object) -> bool:
+    """Whether ``value`` is an instance of a generated ROS 2 Python message class."""
+    return hasattr(type(value), "get_fields_and_field_types") and hasattr(value, "__slots__")
+
+
+def type_name_of(message_or_class: object) -> str:
+    """``pkg/msg/Name`` of a ROS 2 message instance or class (``std_msgs.msg._string``)."""
+    cls = message_or_class if isinstance(message_or_class, type) else type(message_or_class)
+    parts = cls.__module__.split(".")
+    if len(parts) < 2 or not hasattr(cls, "get_fields_and_field_types"):
+        raise TypeError(f"not a ROS 2 message: {cls!r}")
+    return f"{parts[0]}/{parts[1]}/{cls.__name__}"
+
+
+@cache
+def message_class(type_name: str) -> type | None:
+    """The rclpy message class of a type (``importlib.import_module(pkg + '.msg')``), or None."""
+    try:
+        package, namespace, name = normalize_type(type_name).split("/")
+        module = importlib.import_module(f"{package}.{namespace}")
+    except (ValueError, ImportError):
+        return None
+    cls = getattr(module, name, None)
+    return cls if isinstance(cls, type) and hasattr(cls, "get_fields_and_field_types") else None
+
+
+# ------------------------------------------------------------------ interface definitions
+
+
+@cache
+def share_directories(package: str) -> tuple[Path, ...]:
+    """Where ``share/<package>`` may be, most specific first.
+
+    The prefix holding the package's Python module (``<prefix>/lib/pythonX.Y/site-packages``,
+    which is where the wheels, colcon and Debian install it), then ``<sys.prefix>/share``,
+    then the ament index when AMENT_PREFIX_PATH is set.
+    """
+    found: list[Path] = []
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        spec = None
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        parents = Path(os.path.abspath(location)).parents
+        if len(parents) > 3:
+            found.append(parents[3] / "share" / package)
+    found.append(Path(sys.prefix) / "share" / package)
+    if os.environ.get("AMENT_PREFIX_PATH"):
+        try:
+            from ament_index_python.packages import get_package_share_directory
+
+            found.append(Path(get_package_share_directory(package)))
+        except Exception:  # noqa: BLE001 - ament index missing or package unknown to it
+            pass
+    unique: list[Path] = []
+    for path in found:
+        if path not in unique:
+            unique.append(path)
+    return tuple(unique)
+
+
+def interface_file(package: str, namespace: str, name: str, suffix: str) -> Path | None:
+    """``share/<package>/<namespace>/<name><suffix>`` (e.g. ``.msg``), or None if not found."""
+    for share in share_directories(package):
+        path = share / namespace / f"{name}{suffix}"
+        if path.is_file():
+            return path
+    return None
+
+
+def _split_identifier(identifier: str) -> tuple[str, str, str]:
+    parts = identifier.split("/")
+    if len(parts) == 2:
+        return parts[0], "msg", parts[1]
+    if len(parts) == 3:
+        return parts[0], parts[1], parts[2]
+    raise ValueError(f"not a ROS interface name: {identifier!r}")
+
+
+def field_type_of(line: str) -> str | None:
+    """The base type of a .msg line (field or constant), or None for blanks and comments.
+
+    ``pkg/Name[<=3] x``, ``float64[36] c``, ``string<=8 s``, ``uint8 A=1 # c`` give ``pkg/Name``,
+    ``float64``, ``string`` and ``uint8``.
+    """
+    stripped = line.strip()
+    if not stripped or stripped.startswith("#"):
+        return None
+    token = stripped.split(None, 1)[0]
+    token = token.split("#", 1)[0]
+    token = token.split("[", 1)[0]
+    token = token.split("<=", 1)[0]
+    return token or None
+
+
+def message_dependencies(text: str, package: str) -> set[str]:
+    """The non-builtin types a .msg text uses, each as ``pkg/Name``.
+
+    Short names are of the same package (``Header`` is ``std_msgs/Header``); ``pkg/msg/Name``
+    is shortened to ``pkg/Name``. Arrays, bounds, constants, defaults and comments are handled.
+    """
+    dependencies: set[str] = set()
+    for line in text.splitlines():
+        base = field_type_of(line)
+        if base is None or base in BUILTIN_TYPES:
+            continue
+        parts = base.split("/")
+        if len(parts) == 1:
+            dependency = "std_msgs/Header" if base == "Header" else f"{package}/{base}"
+        elif len(parts) == 2:
+            dependency = base
+        elif len(parts) == 3:
+            dependency = f"{parts[0]}/{parts[2]}"
+        else:
+            raise BagError(f"cannot parse field type {base!r} in {package}")
+        dependencies.add(dependency)
+    return dependencies
+
+
+def _read_definition(identifier: str, suffix: str) -> str:
+    package, namespace, name = _split_identifier(identifier)
+    path = interface_file(package, namespace, name, suffix)
+    if path is None:
+        raise FileNotFoundError(f"no {suffix} file for {identifier}")
+    return path.read_text(encoding="utf-8")
+
+
+def _full_text(root: str, suffix: str, header: str) -> str:
+    """rosbag2's get_full_text: root text, then each unseen dependency, depth first, sorted."""
+    seen: set[str] = set()
+
+    def append(identifier: str, depth: int) -> str:
+        if depth <= 0:
+            raise BagError(f"reached max recursion depth resolving definition of {root}")
+        text = _read_definition(identifier, suffix)
+        if suffix == ".msg":
+            dependencies = message_dependencies(text, identifier.split("/")[0])
+        else:
+            dependencies = set(_IDL_INCLUDE_RE.findall(text))
+        result = text
+        for dependency in sorted(dependencies):
+            if dependency not in seen:
+                seen.add(dependency)
+                result += f"\n{SEPARATOR}\n{header}: {dependency}\n"
+                result += append(dependency, depth - 1)
+        return result
+
+    return append(root, _MAX_DEPTH)
+
+
+@cache
+def message_definition(type_name: str) -> tuple[str, str]:
+    """``(schema encoding, schema text)`` of a type, as rosbag2 stores it in MCAP.
+
+    ``ros2msg`` from the .msg files when the type and all its dependencies have one,
+    else ``ros2idl`` from the .idl files (rosbag2's fallback).
+
+    Raises:
+        LookupError: neither the .msg nor the .idl definitions are installed.
+
+    """
+    full = normalize_type(type_name)
+    package, namespace, name = full.split("/")
+    try:
+        return "ros2msg", _full_text(f"{package}/{name}" if namespace == "msg" else full,
+                                     ".msg", "MSG")
+    except FileNotFoundError:
+        pass
+    try:
+        return "ros2idl", f"{SEPARATOR}\nIDL: {full}\n" + _full_text(full, ".idl", "IDL")
+    except FileNotFoundError as error:
+        raise LookupError(
+            f"no .msg or .idl definition of {full} (or of a type it uses) under "
+            f"{[str(p) for p in share_directories(package)]}; pass definition= to add_topic"
+        ) from error
+
+
+@cache
+def type_description_hash(type_name: str) -> str:
+    """The RIHS01 type hash of a type from its installed ``.json`` type description, or ''."""
+    package, namespace, name = normalize_type(type_name).split("/")
+    path = interface_file(package, namespace, name, ".json")
+    if path is None:
+        return ""
+    try:
+        hashes = json.loads(path.read_text(encoding="utf-8")).get("type_hashes", [])
+    except (OSError, ValueError):
+        return ""
+    full = f"{package}/{namespace}/{name}"
+    return next((h.get("hash_string", "") for h in hashes if h.get("type_name") == full), "")
+
+
+# --------------------------------------------------------------------------------- YAML
+
+_PLAIN_RE = re.compile(r"^[A-Za-z0-9_/.][A-Za-z0-9_/.\-]*$")
+_RESERVED_RE = re.compile(
+    r"^(?:~|null|Null|NULL|true|True|TRUE|false|False|FALSE|yes|Yes|YES|no|No|NO|on|On|ON"
+    r"|off|Off|OFF|y|Y|n|N|[-+]?(?:\d[\d_]*)?\.?\d*(?:[eE][-+]?\d+)?|\.(?:inf|Inf|nan|NaN))$"
+)
+
+
+def _yaml_scalar(value: object) -> str:
+    if value is None:
+        return "~"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    text = str(value)
+    if _PLAIN_RE.match(text) and not _RESERVED_RE.match(text):
+        return text
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _yaml_lines(value: object, indent: int) -> list[str]:
+    pad = " " * indent
+    lines: list[str] = []
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            if isinstance(item, (Mapping, list, tuple)):
+                lines.append(f"{pad}{key}:")
+                if item:
+                    lines.extend(_yaml_lines(item, indent + 2))
+                else:
+                    lines.append(f"{pad}  {'{}' if isinstance(item, Mapping) else '[]'}")
+            else:
+                lines.append(f"{pad}{key}: {_yaml_scalar(item)}")
+    else:
+        for item in value:  # type: ignore[attr-defined]
+            if isinstance(item, (Mapping, list, tuple)) and item:
+                sub = _yaml_lines(item, indent + 2)
+                sub[0] = f"{pad}- {sub[0][indent + 2:]}"
+                lines.extend(sub)
+            elif isinstance(item, (Mapping, list, tuple)):
+                lines.append(f"{pad}- {'{}' if isinstance(item, Mapping) else '[]'}")
+            else:
+                lines.append(f"{pad}- {_yaml_scalar(item)}")
+    return lines
+
+
+def dump_yaml(value: Mapping | Sequence) -> str:
+    """Block-style YAML the way yaml-cpp's ``YAML::Dump`` lays it out (no final newline)."""
+    if not value:
+        return "{}" if isinstance(value, Mapping) else "[]"
+    return "\n".join(_yaml_lines(value, 0))
+
+
+# ---------------------------------------------------------------------------------- QoS
+
+HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
+RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
+               4: "best_available"}
+DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
+              4: "best_available"}
+LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic",
+              4: "unknown", 5: "best_available"}
+_POLICIES = {"history": HISTORY, "reliability": RELIABILITY, "durability": DURABILITY,
+             "liveliness": LIVELINESS}
+_DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
+#: Key order of rosbag2's QoS encoding (rosbag2_storage/qos.cpp).
+QOS_KEYS = ("history", "depth", "reliability", "durability", "deadline", "lifespan",
+            "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions")
+
+#: rclcpp::QoS(10) / rclpy QoSProfile(depth=10): keep_last 10, reliable, volatile.
+DEFAULT_QOS: dict[str, Any] = {
+    "history": "keep_last",
+    "depth": 10,
+    "reliability": "reliable",
+    "durability": "volatile",
+    "deadline": {"sec": 0, "nsec": 0},
+    "lifespan": {"sec": 0, "nsec": 0},
+    "liveliness": "system_default",
+    "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+    "avoid_ros_namespace_conventions": False,
+}
+
+
+def _policy_name(policy: str, value: object) -> str:
+    names = _POLICIES[policy]
+    if isinstance(value, str):
+        name = value.strip().lower()
+        if name.startswith(f"{policy}_"):
+            name = name[len(policy) + 1:]
+        if name in names.values():
+            return name
+        raise ValueError(f"unknown QoS {policy} {value!r} (one of {sorted(names.values())})")
+    try:
+        return names[int(value)]  # type: ignore[call-overload]
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"unknown QoS {policy} {value!r}") from None
+
+
+def _duration(value: object) -> dict[str, int]:
+    if isinstance(value, Mapping):
+        return {"sec": int(value.get("sec", 0)), "nsec": int(value.get("nsec", 0))}
+    nanoseconds = getattr(value, "nanoseconds", value)
+    total = int(nanoseconds)  # type: ignore[call-overload]
+    return {"sec": total // 1_000_000_000, "nsec": total % 1_000_000_000}
+
+
+def normalize_qos(profile: object) -> dict[str, Any]:
+    """One QoS profile as rosbag2 Jazzy serializes it (policy names, {sec, nsec} durations).
+
+    Accepts a mapping (as in a rosbag2 YAML, policies as names or as the integers of
+    metadata version 8 and older; missing keys from :data:`DEFAULT_QOS`) or an object with
+    the attributes of ``rclpy.qos.QoSProfile``.
+    """
+    if isinstance(profile, Mapping):
+        unknown = set(profile) - set(QOS_KEYS)
+        if unknown:
+            raise ValueError(f"unknown QoS keys {sorted(unknown)}")
+        source: Mapping[str, Any] = {**DEFAULT_QOS, **profile}
+    else:
+        source = {key: getattr(profile, key, DEFAULT_QOS[key]) for key in QOS_KEYS}
+    result: dict[str, Any] = {}
+    for key in QOS_KEYS:
+        value = source[key]
+        if key in _POLICIES:
+            result[key] = _policy_name(key, value)
+        elif key in _DURATIONS:
+            result[key] = _duration(value)
+        elif key == "depth":
+            result[key] = int(value)
+        else:
+            result[key] = bool(value)
+    return result
+
+
+def qos_profiles_list(profiles: object = None) -> list[dict[str, Any]]:
+    """Normalized QoS profiles of None (the default profile), a YAML string or profile(s).
+
+    A profile is a mapping or an rclpy QoSProfile (see :func:`normalize_qos`).
+    """
+    if profiles is None:
+        return [dict(DEFAULT_QOS)]
+    if isinstance(profiles, str):
+        loaded = yaml.safe_load(profiles) if profiles.strip() else []
+        profiles = [] if loaded is None else loaded
+    if isinstance(profiles, Mapping) or not isinstance(profiles, (list, tuple)):
+        profiles = [profiles]
+    return [normalize_qos(p) for p in profiles]
+
+
+def qos_profiles_yaml(profiles: object = None) -> str:
+    """The ``offered_qos_profiles`` string of a channel, as rosbag2 Jazzy writes it."""
+    return dump_yaml(qos_profiles_list(profiles))
+
+
+def parse_qos_profiles(text: str) -> list[dict[str, Any]]:
+    """Profiles of an ``offered_qos_profiles`` YAML string (any metadata version), normalized."""
+    return qos_profiles_list(text or "")
+
+
+# ------------------------------------------------------------------------------- writer
+
+
+@dataclass
+class _Topic:
+    name: str
+    type_name: str
+    channel_id: int
+    qos_profiles: list[dict[str, Any]]
+    type_hash: str
+    serialization_format: str
+    count: int = 0
+    sequence: int = 0
+
+
+class BagWriter:
+    """Write an MCAP bag in rosbag2's layout.
+
+    Use as a context manager; the bag is complete once closed::
+
+        with BagWriter("run.mcap") as bag:
+            bag.add_topic("/odom", "nav_msgs/msg/Odometry")
+            bag.write("/odom", odometry, log_time_ns)
+
+    Args:
+        path: the ``.mcap`` file, or with ``write_metadata_yaml`` the bag directory, which
+            then holds ``metadata.yaml`` and ``<directory name>_0.mcap`` as rosbag2 lays out.
+        write_metadata_yaml: write the rosbag2 directory layout (needed by rosbags' reader).
+        compression: chunk compression, ``"none"`` (rosbag2's default), ``"zstd"`` or ``"lz4"``.
+        chunk_size: uncompressed chunk size in bytes before a chunk is closed.
+        custom_data: string pairs for the metadata's ``custom_data``.
+        ros_distro: distro recorded in the metadata.
+
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, write_metadata_yaml: bool = False,
+                 compression: str = "none", chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 custom_data: Mapping[str, str] | None = None,
+                 ros_distro: str = ROS_DISTRO) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        kinds = {"none": CompressionType.NONE, "": CompressionType.NONE,
+                 "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
+        if compression.lower() not in kinds:
+            raise ValueError(f"compression must be one of none, zstd, lz4: {compression!r}")
+        path = Path(path)
+        if write_metadata_yaml:
+            self.directory: Path | None = path
+            path.mkdir(parents=True, exist_ok=True)
+            self.path = path / f"{path.name}_0.mcap"
+        else:
+            self.directory = None
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self.path = path
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        self.ros_distro = ros_distro
+        self._topics: dict[str, _Topic] = {}
+        self._schemas: dict[str, int] = {}
+        self._start = NO_MESSAGES_START
+        self._end = 0
+        self._closed = False
+        self._stream = self.path.open("wb")
+        try:
+            self._writer = Writer(self._stream, chunk_size=chunk_size,
+                                  compression=kinds[compression.lower()])
+            self._writer.start(profile="ros2", library="ismpc_ros.bag (mcap python)")
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": self.metadata_yaml()})
+        except BaseException:
+            self._stream.close()
+            raise
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Topic name -> type name of the topics added so far."""
+        return {name: topic.type_name for name, topic in self._topics.items()}
+
+    def add_topic(self, name: str, type_name: str | type, qos_profiles: object = None, *,
+                  definition: str | None = None, type_hash: str | None = None,
+                  serialization_format: str = "cdr") -> None:
+        """Register a topic: its Schema (once per type) and its Channel.
+
+        Args:
+            name: topic name, e.g. ``/odom``.
+            type_name: ``pkg/msg/Name`` (or ``pkg/Name``, or the message class).
+            qos_profiles: offered QoS: None for :data:`DEFAULT_QOS`, a rosbag2 YAML string,
+                a mapping, an rclpy QoSProfile or a list of those.
+            definition: schema text to store instead of looking up the installed .msg files
+                (e.g. copied from another bag); ``ros2idl`` if it starts with an IDL block.
+            type_hash: RIHS01 hash instead of the installed type description's.
+            serialization_format: channel message encoding.
+
+        Raises:
+            ValueError: the topic exists with another type, or a bad type name or QoS.
+            LookupError: the type's definition is not installed and none was given.
+
+        """
+        self._check_open()
+        full = type_name_of(type_name) if isinstance(type_name, type) else normalize_type(
+            type_name)
+        existing = self._topics.get(name)
+        if existing is not None:
+            if existing.type_name != full:
+                raise ValueError(f"topic {name} already added as {existing.type_name}")
+            return
+        profiles = qos_profiles_list(qos_profiles)
+        if full not in self._schemas:
+            if definition is None:
+                encoding, text = message_definition(full)
+            else:
+                encoding = "ros2idl" if definition.startswith(f"{SEPARATOR}\nIDL: ") else "ros2msg"
+                text = definition
+            self._schemas[full] = self._writer.register_schema(full, encoding,
+                                                               text.encode("utf-8"))
+        digest = type_description_hash(full) if type_hash is None else type_hash
+        channel_id = self._writer.register_channel(
+            topic=name, message_encoding=serialization_format, schema_id=self._schemas[full],
+            metadata={"offered_qos_profiles": dump_yaml(profiles), "topic_type_hash": digest})
+        self._topics[name] = _Topic(name, full, channel_id, profiles, digest,
+                                    serialization_format)
+
+    def write(self, topic: str, message_or_bytes: object, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        """Write one message: a ROS message (serialized with rclpy) or its CDR bytes as is.
+
+        A message on a topic not added yet adds the topic with the message's type and the
+        default QoS; bytes need :meth:`add_topic` first.
+
+        Raises:
+            KeyError: bytes for a topic never added.
+            TypeError: a message of another type than the topic's.
+            ValueError: a negative time.
+
+        """
+        self._check_open()
+        if isinstance(message_or_bytes, (bytes, bytearray, memoryview)):
+            if topic not in self._topics:
+                raise KeyError(f"add_topic({topic!r}, type) before writing bytes to it")
+            data = bytes(message_or_bytes)
+        else:
+            type_name = type_name_of(message_or_bytes)
+            if topic not in self._topics:
+                self.add_topic(topic, type_name)
+            if type_name != self._topics[topic].type_name:
+                raise TypeError(f"{type_name} written to {topic} of type "
+                                f"{self._topics[topic].type_name}")
+            from rclpy.serialization import serialize_message
+
+            data = serialize_message(message_or_bytes)
+        log_time = int(log_time_ns)
+        publish_time = log_time if publish_time_ns is None else int(publish_time_ns)
+        if log_time < 0 or publish_time < 0:
+            raise ValueError(f"times must be non-negative nanoseconds: {log_time}, {publish_time}")
+        entry = self._topics[topic]
+        self._writer.add_message(channel_id=entry.channel_id, log_time=log_time, data=data,
+                                 publish_time=publish_time, sequence=entry.sequence)
+        entry.sequence = (entry.sequence + 1) % 2**32
+        entry.count += 1
+        self._start = min(self._start, log_time)
+        self._end = max(self._end, log_time)
+
+    def metadata(self) -> dict[str, Any]:
+        """The rosbag2 BagMetadata of what was written so far (rosbag2_storage/yaml.hpp keys)."""
+        count = sum(t.count for t in self._topics.values())
+        start = self._start if count else NO_MESSAGES_START
+        duration = self._end - self._start if count else 0
+        name = self.path.name
+        return {
+            "version": METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": t.name,
+                        "type": t.type_name,
+                        "serialization_format": t.serialization_format,
+                        "offered_qos_profiles": t.qos_profiles,
+                        "type_description_hash": t.type_hash,
+                    },
+                    "message_count": t.count,
+                }
+                for t in sorted(self._topics.values(), key=lambda t: t.name)
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [name],
+            "files": [{
+                "path": name,
+                "starting_time": {"nanoseconds_since_epoch": start},
+                "duration": {"nanoseconds": duration},
+                "message_count": count,
+            }],
+            "custom_data": dict(self.custom_data) or None,
+            "ros_distro": self.ros_distro,
+        }
+
+    def metadata_yaml(self) -> str:
+        """The ``serialized_metadata`` text: :meth:`metadata` as yaml-cpp dumps it."""
+        return dump_yaml(self.metadata())
+
+    def close(self) -> None:
+        """Write the final rosbag2 record, the summary and metadata.yaml; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": self.metadata_yaml()})
+            self._writer.finish()
+        finally:
+            self._stream.close()
+        if self.directory is not None:
+            text = dump_yaml({"rosbag2_bagfile_information": self.metadata()}) + "\n"
+            (self.directory / "metadata.yaml").write_text(text, encoding="utf-8")
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagError(f"bag {self.path} is closed")
+
+
+# ------------------------------------------------------------------------------- reader
+
+
+class BagMessage(NamedTuple):
+    """One message read from a bag."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    message: Any
+    """The decoded rclpy message, or the raw CDR bytes."""
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """What a bag holds about one topic."""
+
+    name: str
+    type_name: str
+    message_count: int
+    qos_yaml: str
+    """The channel's ``offered_qos_profiles`` string as stored."""
+    type_hash: str
+    serialization_format: str
+    schema_encoding: str
+    definition: str = field(repr=False)
+    """The schema text (e.g. to copy the topic with :meth:`BagWriter.add_topic`)."""
+
+    @property
+    def offered_qos_profiles(self) -> list[dict[str, Any]]:
+        """The QoS profiles, normalized to policy names whatever the bag's version."""
+        return parse_qos_profiles(self.qos_yaml)
+
+
+class BagReader:
+    """Read an MCAP bag (rosbag2's layout or any ``ros2`` profile MCAP).
+
+    Iterating yields :class:`BagMessage` ``(topic, type_name, log_time_ns, message)`` in log
+    time order. Messages of types whose Python module imports are decoded with rclpy; others
+    (and all, with ``decode=False``) come as raw CDR bytes, or are skipped with
+    ``skip_unknown=True``.
+
+    Args:
+        path: a ``.mcap`` file, or a bag directory (with metadata.yaml, or holding .mcap files).
+        decode: decode messages of known types.
+        topics: read only these topics.
+        skip_unknown: skip messages that cannot be decoded instead of yielding bytes.
+
+    Attributes:
+        topics: topic name -> :class:`TopicInfo`.
+        metadata: the rosbag2 BagMetadata (last ``rosbag2`` record, or metadata.yaml), or None.
+        metadata_yaml: its text, or None.
+        files: the MCAP files read.
+
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, decode: bool = True,
+                 topics: Iterable[str] | None = None, skip_unknown: bool = False) -> None:
+        self.path = Path(path)
+        self.decode = decode
+        self.topic_filter = None if topics is None else list(topics)
+        self.skip_unknown = skip_unknown
+        self.metadata: dict[str, Any] | None = None
+        self.metadata_yaml: str | None = None
+        self._metadata_from_yaml = False
+        self.files = self._find_files()
+        self.topics: dict[str, TopicInfo] = {}
+        self.message_count = 0
+        self.start_time_ns: int | None = None
+        self.end_time_ns: int | None = None
+        for file in self.files:
+            self._read_summary(file)
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        return None
+
+    def __iter__(self) -> Iterator[BagMessage]:
+        return self.messages()
+
+    def type_of(self, topic: str) -> str:
+        """The type name of a topic."""
+        return self.topics[topic].type_name
+
+    def messages(self, topics: Iterable[str] | None = None, *, decode: bool | None = None,
+                 skip_unknown: bool | None = None, start_ns: int | None = None,
+                 end_ns: int | None = None) -> Iterator[BagMessage]:
+        """Messages in log time order, optionally of some topics in ``[start_ns, end_ns)``.
+
+        Arguments left None take the reader's settings.
+
+        Raises:
+            BagError: a message of a known type that does not deserialize.
+
+        """
+        wanted = self.topic_filter if topics is None else list(topics)
+        decode = self.decode if decode is None else decode
+        skip = self.skip_unknown if skip_unknown is None else skip_unknown
+        streams = [self._file_messages(f, wanted, start_ns, end_ns) for f in self.files]
+        merged = streams[0] if len(streams) == 1 else heapq.merge(*streams, key=lambda m: m[2])
+        if decode:
+            from rclpy.serialization import deserialize_message
+        for topic, type_name, log_time, encoding, data in merged:
+            cls = message_class(type_name) if decode and encoding == "cdr" else None
+            if cls is None:
+                if decode and skip:
+                    continue
+                yield BagMessage(topic, type_name, log_time, data)
+                continue
+            try:
+                message = deserialize_message(data, cls)
+            except Exception as error:  # noqa: BLE001 - rclpy raises bare exceptions
+                raise BagError(f"cannot deserialize {type_name} on {topic} at {log_time} ns: "
+                               f"{error}") from error
+            yield BagMessage(topic, type_name, log_time, message)
+
+    # internals
+
+    def _find_files(self) -> list[Path]:
+        if self.path.is_file():
+            return [self.path]
+        if not self.path.is_dir():
+            raise FileNotFoundError(f"no bag at {self.path}")
+        meta_path = self.path / "metadata.yaml"
+        if meta_path.is_file():
+            self.metadata_yaml = meta_path.read_text(encoding="utf-8")
+            document = yaml.safe_load(self.metadata_yaml) or {}
+            info = document.get("rosbag2_bagfile_information", document)
+            self.metadata = info
+            self._metadata_from_yaml = True
+            if info.get("storage_identifier", "mcap") != "mcap":
+                raise BagError(f"{self.path}: storage {info.get('storage_identifier')!r} "
+                               "is not mcap")
+            if info.get("compression_mode"):
+                raise BagError(f"{self.path}: rosbag2 {info.get('compression_mode')} "
+                               "compression is not supported")
+            files = [self.path / Path(p).name for p in info.get("relative_file_paths", [])]
+            missing = [str(f) for f in files if not f.is_file()]
+            if missing:
+                raise BagError(f"{self.path}: files listed in metadata.yaml missing: {missing}")
+            if files:
+                return files
+        files = sorted(self.path.glob("*.mcap"))
+        if not files:
+            raise BagError(f"no .mcap file in {self.path}")
+        return files
+
+    def _read_summary(self, file: Path) -> None:
+        from mcap.reader import make_reader
+
+        with file.open("rb") as stream:
+            reader = make_reader(stream)
+            header = reader.get_header()
+            if header.profile not in ("ros2", ""):
+                raise BagError(f"{file}: MCAP profile {header.profile!r} is not ros2")
+            summary = reader.get_summary()
+            if summary is None:
+                schemas, channels, counts, start, end = self._scan(file)
+            else:
+                schemas, channels = summary.schemas, summary.channels
+                stats = summary.statistics
+                if stats is not None:
+                    counts = dict(stats.channel_message_counts)
+                    start = stats.message_start_time if stats.message_count else None
+                    end = stats.message_end_time if stats.message_count else None
+                else:
+                    _, _, counts, start, end = self._scan(file)
+            if not self._metadata_from_yaml:
+                self._take_rosbag2_record(reader)
+        for channel_id, channel in channels.items():
+            schema = schemas.get(channel.schema_id)
+            count = counts.get(channel_id, 0)
+            self.message_count += count
+            previous = self.topics.get(channel.topic)
+            if previous is not None:
+                self.topics[channel.topic] = replace(
+                    previous, message_count=previous.message_count + count)
+                continue
+            self.topics[channel.topic] = TopicInfo(
+                name=channel.topic,
+                type_name=schema.name if schema else "",
+                message_count=count,
+                qos_yaml=channel.metadata.get("offered_qos_profiles", ""),
+                type_hash=channel.metadata.get("topic_type_hash", ""),
+                serialization_format=channel.message_encoding,
+                schema_encoding=schema.encoding if schema else "",
+                definition=schema.data.decode("utf-8", "replace") if schema else "",
+            )
+        if start is not None:
+            self.start_time_ns = start if self.start_time_ns is None else min(
+                self.start_time_ns, start)
+        if end is not None:
+            self.end_time_ns = end if self.end_time_ns is None else max(self.end_time_ns, end)
+
+    def _take_rosbag2_record(self, reader: Any) -> None:
+        """Keep the last ``rosbag2`` metadata record (rosbag2 writes one at open and close)."""
+        text = None
+        for record in reader.iter_metadata():
+            if record.name == "rosbag2" and "serialized_metadata" in record.metadata:
+                text = record.metadata["serialized_metadata"]
+        if text:
+            self.metadata_yaml = text
+            loaded = yaml.safe_load(text)
+            self.metadata = loaded if isinstance(loaded, dict) else None
+
+    @staticmethod
+    def _scan(file: Path) -> tuple[dict, dict, dict, int | None, int | None]:
+        """Schemas, channels, counts and time range by reading a summary-less file through."""
+        from mcap.records import Channel, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        schemas: dict = {}
+        channels: dict = {}
+        counts: dict[int, int] = {}
+        start = end = None
+        with file.open("rb") as stream:
+            for record in StreamReader(stream, skip_magic=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+                    start = record.log_time if start is None else min(start, record.log_time)
+                    end = record.log_time if end is None else max(end, record.log_time)
+        return schemas, channels, counts, start, end
+
+    @staticmethod
+    def _file_messages(file: Path, topics: list[str] | None, start_ns: int | None,
+                       end_ns: int | None) -> Iterator[tuple[str, str, int, str, bytes]]:
+        from mcap.reader import make_reader
+
+        with file.open("rb") as stream:
+            reader = make_reader(stream)
+            for schema, channel, message in reader.iter_messages(
+                    topics=topics, starting_at=start_ns, ending_before=end_ns,
+                    log_time_order=True):
+                yield (channel.topic, schema.name if schema else "", message.log_time,
+                       channel.message_encoding, message.data)

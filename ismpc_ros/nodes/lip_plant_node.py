@@ -1,0 +1,151 @@
+"""lip_plant_node: the embedded robot, a LIP integrated under the commanded ZMP and pushes.
+
+Lock-step with the controller under sim time: it publishes ``/clock`` and the measured CoM state
+(``com_state``) for t_k, waits for the ``reference`` stamped t_k, integrates the LIP exactly over
+[t_k, t_{k+1}) with the reference's ZMP velocity and the external force, and moves on to t_{k+1}.
+Pushes arrive on ``external_wrench`` (geometry_msgs/WrenchStamped): each message sets the force
+from its stamp on, so a push can be scheduled ahead of time.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as Clock_
+from rclpy.clock import ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ismpc_ros.core.errors import IsmpcError
+from ismpc_ros.core.lip import LipModel
+from ismpc_ros.core.simulation import divergence
+from msg_adapters.outputs import diagnostics
+from msg_adapters.references import msg_to_reference
+from msg_adapters.stamps import ns_to_time, seconds_to_ns, time_to_ns
+from msg_adapters.state import com_state_to_odometry, wrench_to_force
+
+from .common import CYCLE_QOS, LATCHED_QOS, CycleTimer, declare_robot_config, run
+
+
+class LipPlantNode(Node):
+    """The LIP plant, stepping one control period per reference received."""
+
+    def __init__(self) -> None:
+        super().__init__("lip_plant_node")
+        self.config = declare_robot_config(self)
+        self.declare_parameter("duration_s", 0.0)  # 0: run until stopped
+        self.declare_parameter("resend_period_s", 0.2)
+        self.duration_ns = seconds_to_ns(float(self.get_parameter("duration_s").value))
+        self.delta_ns = seconds_to_ns(self.config.sampling_time_s)
+        self.lip = LipModel(self.config.eta, self.config.mass_kg)
+        self.state = np.zeros((2, 3))
+        self.t_ns = 0
+        self.finished = False
+        self.fell: str | None = None
+        self._wrench_times: list[int] = []
+        self._wrench_forces: list[np.ndarray] = []
+        self.timer = CycleTimer(self.config.sampling_time_s)
+        self.pub_clock = self.create_publisher(Clock, "/clock", CYCLE_QOS)
+        self.pub_state = self.create_publisher(Odometry, "com_state", CYCLE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(MultiDOFJointTrajectory, "reference", self.on_reference,
+                                 CYCLE_QOS)
+        self.create_subscription(WrenchStamped, "external_wrench", self.on_wrench, LATCHED_QOS)
+        self.started = False
+        # a wall-clock timer: sim time stands still until the first cycle is answered
+        self.create_timer(float(self.get_parameter("resend_period_s").value), self.on_resend,
+                          clock=Clock_(clock_type=ClockType.STEADY_TIME))
+        self.publish_state()
+
+    # --- inputs ---------------------------------------------------------------------------------
+    def on_wrench(self, msg: WrenchStamped) -> None:
+        """Schedule a force change at the message's stamp."""
+        try:
+            start_ns, force = wrench_to_force(msg)
+        except IsmpcError as exc:
+            self.get_logger().error(f"ignored external_wrench: {exc}")
+            return
+        i = bisect.bisect_right(self._wrench_times, start_ns)
+        self._wrench_times.insert(i, start_ns)
+        self._wrench_forces.insert(i, force)
+
+    def force_at(self, t_ns: int) -> np.ndarray:
+        """External force acting at t_ns."""
+        i = bisect.bisect_right(self._wrench_times, t_ns) - 1
+        return self._wrench_forces[i] if i >= 0 else np.zeros(2)
+
+    def on_resend(self) -> None:
+        """Until the controller answers the first cycle, keep offering it (discovery)."""
+        if not self.started and not self.finished:
+            self.publish_state()
+
+    def on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        """Integrate [t_k, t_{k+1}) under the reference of cycle t_k."""
+        stamp = time_to_ns(msg.header.stamp)
+        if stamp != self.t_ns or self.finished:
+            return  # a duplicate or a stale cycle
+        self.started = True
+        self.timer.start()
+        try:
+            sample = msg_to_reference(msg)
+        except IsmpcError as exc:
+            self.get_logger().error(f"cycle {stamp * 1e-9:.3f} s: bad reference ({exc}); "
+                                    "holding the ZMP")
+            velocity = np.zeros(2)
+        else:
+            velocity = sample.zmp_velocity_mps
+        self.integrate(velocity)
+        self.t_ns += self.delta_ns
+        self.timer.stop()
+        failure = divergence(self.config, self.state)
+        if failure and self.fell is None:
+            self.fell = failure
+            self.get_logger().warn(f"t = {self.t_ns * 1e-9:.3f} s: {failure}")
+        if self.duration_ns and self.t_ns >= self.duration_ns:
+            self.publish_diagnostics()
+            self.finished = True
+            return
+        self.publish_state()
+        if (self.t_ns // self.delta_ns) % 20 == 0:
+            self.publish_diagnostics()
+
+    # --- outputs --------------------------------------------------------------------------------
+    def integrate(self, zmp_velocity_mps: np.ndarray) -> None:
+        """Exact LIP integration over one period, split where the force changes."""
+        begin = self.t_ns
+        end = self.t_ns + self.delta_ns
+        cuts = [begin] + [t for t in self._wrench_times if begin < t < end] + [end]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            self.state = self.lip.step(self.state, zmp_velocity_mps, (b - a) * 1e-9,
+                                       self.force_at(a))
+
+    def publish_state(self) -> None:
+        """/clock, then the measured CoM state of t_k."""
+        clock = Clock()
+        clock.clock = ns_to_time(self.t_ns)
+        self.pub_clock.publish(clock)
+        self.pub_state.publish(com_state_to_odometry(self.state[:, 0], self.state[:, 1],
+                                                     self.config.com_height_m,
+                                                     self.t_ns * 1e-9))
+
+    def publish_diagnostics(self) -> None:
+        """Cycle statistics and whether the plant has fallen."""
+        values = dict(self.timer.summary())
+        values["fell"] = self.fell or "no"
+        self.pub_diag.publish(diagnostics("lip_plant_node", self.t_ns * 1e-9, self.fell is None,
+                                          "walking" if self.fell is None else self.fell,
+                                          values))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``lip_plant_node``."""
+    return run(LipPlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,118 @@
+"""Other node outputs: chosen footsteps, the F_est region, RViz markers and diagnostics."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Point32, PolygonStamped
+from nav_msgs.msg import Path
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ismpc_ros.core.footsteps import FootstepPlan
+
+from .plans import SOLE_FRAMES, WORLD_FRAME, _pose
+from .stamps import seconds_to_ns, seconds_to_time
+
+
+def chosen_footsteps_to_path(plan: FootstepPlan, chosen_in_world: np.ndarray,
+                             cycle_time_s: float, frame_id: str = WORLD_FRAME) -> Path:
+    """Footsteps j = -1, 0 (realized) and j = 1..F as IS-MPC chose them, stamped t_s^j."""
+    path = Path()
+    path.header.stamp = seconds_to_time(cycle_time_s)
+    path.header.frame_id = frame_id
+    count = 2 + len(chosen_in_world)
+    chosen = np.asarray(chosen_in_world, dtype=float).reshape(-1, 2)
+    positions = np.vstack([plan.positions_in_world[:2], chosen])
+    for (x, y), side, t in zip(positions.tolist(), plan.sides[:count].tolist(),
+                               plan.landing_times_s[:count].tolist()):
+        path.poses.append(_pose(x, y, seconds_to_ns(t), SOLE_FRAMES[int(side)]))
+    return path
+
+
+def first_chosen_footstep(path: Path) -> tuple[float, float] | None:
+    """x_f^1 of a chosen-footsteps message (None if it holds none)."""
+    if len(path.poses) < 3:
+        return None
+    p = path.poses[2].pose.position
+    return float(p.x), float(p.y)
+
+
+def region_to_polygon(bounds: Sequence[float], cycle_time_s: float,
+                      frame_id: str = WORLD_FRAME) -> PolygonStamped:
+    """F_est (x_u^m, x_u^M, y_u^m, y_u^M) as the rectangle it is in the (x_u, y_u) plane."""
+    xmin, xmax, ymin, ymax = (float(b) for b in bounds)
+    msg = PolygonStamped()
+    msg.header.stamp = seconds_to_time(cycle_time_s)
+    msg.header.frame_id = frame_id
+    msg.polygon.points = [Point32(x=xmin, y=ymin), Point32(x=xmax, y=ymin),
+                          Point32(x=xmax, y=ymax), Point32(x=xmin, y=ymax)]
+    return msg
+
+
+def polygon_to_region(msg: PolygonStamped) -> tuple[float, float, float, float]:
+    """(x_u^m, x_u^M, y_u^m, y_u^M) of a region polygon."""
+    xs = [p.x for p in msg.polygon.points]
+    ys = [p.y for p in msg.polygon.points]
+    return min(xs), max(xs), min(ys), max(ys)
+
+
+def _marker(ns: str, marker_id: int, kind: int, stamp, frame_id: str, rgba) -> Marker:
+    m = Marker()
+    m.header.stamp = stamp
+    m.header.frame_id = frame_id
+    m.ns = ns
+    m.id = marker_id
+    m.type = kind
+    m.action = Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.color.r, m.color.g, m.color.b, m.color.a = rgba
+    return m
+
+
+def gait_markers(cycle_time_s: float, footsteps: Path, com: Sequence[float],
+                 zmp: Sequence[float], xu: Sequence[float], footprint_m: tuple[float, float],
+                 region: Sequence[float] | None, com_height_m: float,
+                 frame_id: str = WORLD_FRAME) -> MarkerArray:
+    """RViz markers: footsteps, CoM, ZMP, x_u and the F_est rectangle."""
+    stamp = seconds_to_time(cycle_time_s)
+    out = MarkerArray()
+    for i, pose in enumerate(footsteps.poses):
+        left = pose.header.frame_id == SOLE_FRAMES[1]
+        m = _marker("footsteps", i, Marker.CUBE, stamp, frame_id,
+                    (0.1, 0.3, 0.9, 0.6) if left else (0.9, 0.2, 0.2, 0.6))
+        m.pose.position = pose.pose.position
+        m.scale.x, m.scale.y, m.scale.z = footprint_m[0], footprint_m[1], 0.005
+        out.markers.append(m)
+    for name, point, z, rgba in (("com", com, com_height_m, (0.1, 0.1, 0.1, 1.0)),
+                                 ("zmp", zmp, 0.0, (0.1, 0.7, 0.2, 1.0)),
+                                 ("x_u", xu, 0.0, (1.0, 0.6, 0.0, 1.0))):
+        m = _marker(name, 0, Marker.SPHERE, stamp, frame_id, rgba)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = float(point[0]), float(
+            point[1]), z
+        m.scale.x = m.scale.y = m.scale.z = 0.03
+        out.markers.append(m)
+    if region is not None:
+        m = _marker("f_est", 0, Marker.LINE_STRIP, stamp, frame_id, (0.0, 0.6, 0.3, 1.0))
+        xmin, xmax, ymin, ymax = (float(b) for b in region)
+        m.points = [Point(x=xmin, y=ymin), Point(x=xmax, y=ymin), Point(x=xmax, y=ymax),
+                    Point(x=xmin, y=ymax), Point(x=xmin, y=ymin)]
+        m.scale.x = 0.005
+        out.markers.append(m)
+    return out
+
+
+def diagnostics(node_name: str, cycle_time_s: float, level_ok: bool, message: str,
+                values: Mapping[str, object]) -> DiagnosticArray:
+    """A DiagnosticArray with one status for a node."""
+    msg = DiagnosticArray()
+    msg.header.stamp = seconds_to_time(cycle_time_s)
+    status = DiagnosticStatus()
+    status.level = DiagnosticStatus.OK if level_ok else DiagnosticStatus.WARN
+    status.name = f"ismpc_ros: {node_name}"
+    status.hardware_id = "ismpc_ros"
+    status.message = message
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    msg.status = [status]
+    return msg

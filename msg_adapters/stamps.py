@@ -1,0 +1,31 @@
+"""Seconds, nanoseconds and builtin_interfaces/Time."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+
+
+def seconds_to_ns(t_s: float) -> int:
+    """Seconds to integer nanoseconds (rounded), the exact key of a control cycle."""
+    return int(round(t_s * 1e9))
+
+
+def ns_to_time(t_ns: int) -> Time:
+    """Integer nanoseconds to builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def seconds_to_time(t_s: float) -> Time:
+    """Seconds to builtin_interfaces/Time."""
+    return ns_to_time(seconds_to_ns(t_s))
+
+
+def time_to_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time to integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def time_to_seconds(stamp: Time) -> float:
+    """builtin_interfaces/Time to seconds."""
+    return time_to_ns(stamp) * 1e-9
