@@ -22,7 +22,7 @@ $(STAMP): requirements.txt | $(VPY)
 	touch $@
 
 demo: venv
-	$(RUN) -m ismpc_ros simulate --robot hrp4 --duration 8 --push 97.5 -136.5 2.7 0.1 --out out/demo
+	$(RUN) -m ismpc_ros demo --robot hrp4 --out out/demo
 
 test: venv
 	$(RUN) -m pytest -q

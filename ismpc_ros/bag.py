@@ -83,11 +83,6 @@ def normalize_type(type_name: str) -> str:
     return "/".join(parts)
 
 
-def is_message(value: object) -> bool:
-    """Whether ``value`` is an instance of a generated ROS 2 Python message class."""
-    return hasattr(type(value), "get_fields_and_field_types") and hasattr(value, "__slots__")
-
-
 def type_name_of(message_or_class: object) -> str:
     """``pkg/msg/Name`` of a ROS 2 message instance or class (``std_msgs.msg._string``)."""
     cls = message_or_class if isinstance(message_or_class, type) else type(message_or_class)
@@ -465,7 +460,8 @@ class BagWriter:
     Args:
         path: the ``.mcap`` file, or with ``write_metadata_yaml`` the bag directory, which
             then holds ``metadata.yaml`` and ``<directory name>_0.mcap`` as rosbag2 lays out.
-        write_metadata_yaml: write the rosbag2 directory layout (needed by rosbags' reader).
+        write_metadata_yaml: write rosbag2's directory layout (what ``ros2 bag`` opens; rosbags
+            then also checks the type hashes against the schemas).
         compression: chunk compression, ``"none"`` (rosbag2's default), ``"zstd"`` or ``"lz4"``.
         chunk_size: uncompressed chunk size in bytes before a chunk is closed.
         custom_data: string pairs for the metadata's ``custom_data``.
@@ -718,6 +714,8 @@ class BagReader:
         metadata: the rosbag2 BagMetadata (last ``rosbag2`` record, or metadata.yaml), or None.
         metadata_yaml: its text, or None.
         files: the MCAP files read.
+        incomplete_files: files that end before their footer (a recording that did not
+            close): read through up to their last whole record, in file order.
 
     """
 
@@ -730,6 +728,7 @@ class BagReader:
         self.metadata: dict[str, Any] | None = None
         self.metadata_yaml: str | None = None
         self._metadata_from_yaml = False
+        self.incomplete_files: list[Path] = []
         self.files = self._find_files()
         self.topics: dict[str, TopicInfo] = {}
         self.message_count = 0
@@ -822,20 +821,23 @@ class BagReader:
             header = reader.get_header()
             if header.profile not in ("ros2", ""):
                 raise BagError(f"{file}: MCAP profile {header.profile!r} is not ros2")
-            summary = reader.get_summary()
-            if summary is None:
-                schemas, channels, counts, start, end = self._scan(file)
-            else:
+            try:
+                summary = reader.get_summary()
+            except Exception:  # noqa: BLE001 - no footer: a recording that did not close
+                summary = None
+            stats = summary.statistics if summary is not None else None
+            if stats is not None:
+                counts = dict(stats.channel_message_counts)
                 schemas, channels = summary.schemas, summary.channels
-                stats = summary.statistics
-                if stats is not None:
-                    counts = dict(stats.channel_message_counts)
-                    start = stats.message_start_time if stats.message_count else None
-                    end = stats.message_end_time if stats.message_count else None
-                else:
-                    _, _, counts, start, end = self._scan(file)
-            if not self._metadata_from_yaml:
-                self._take_rosbag2_record(reader)
+                start = stats.message_start_time if stats.message_count else None
+                end = stats.message_end_time if stats.message_count else None
+                records = [] if self._metadata_from_yaml else list(reader.iter_metadata())
+        if stats is None:
+            scan = _scan(file)
+            schemas, channels, counts, start, end, records = scan[:6]
+            if not scan[6]:
+                self.incomplete_files.append(file)
+        self._take_rosbag2_record(records)
         for channel_id, channel in channels.items():
             schema = schemas.get(channel.schema_id)
             count = counts.get(channel_id, 0)
@@ -861,10 +863,12 @@ class BagReader:
         if end is not None:
             self.end_time_ns = end if self.end_time_ns is None else max(self.end_time_ns, end)
 
-    def _take_rosbag2_record(self, reader: Any) -> None:
+    def _take_rosbag2_record(self, records: Iterable[Any]) -> None:
         """Keep the last ``rosbag2`` metadata record (rosbag2 writes one at open and close)."""
+        if self._metadata_from_yaml:
+            return
         text = None
-        for record in reader.iter_metadata():
+        for record in records:
             if record.name == "rosbag2" and "serialized_metadata" in record.metadata:
                 text = record.metadata["serialized_metadata"]
         if text:
@@ -872,31 +876,11 @@ class BagReader:
             loaded = yaml.safe_load(text)
             self.metadata = loaded if isinstance(loaded, dict) else None
 
-    @staticmethod
-    def _scan(file: Path) -> tuple[dict, dict, dict, int | None, int | None]:
-        """Schemas, channels, counts and time range by reading a summary-less file through."""
-        from mcap.records import Channel, Message, Schema
-        from mcap.stream_reader import StreamReader
-
-        schemas: dict = {}
-        channels: dict = {}
-        counts: dict[int, int] = {}
-        start = end = None
-        with file.open("rb") as stream:
-            for record in StreamReader(stream, skip_magic=False).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
-                    start = record.log_time if start is None else min(start, record.log_time)
-                    end = record.log_time if end is None else max(end, record.log_time)
-        return schemas, channels, counts, start, end
-
-    @staticmethod
-    def _file_messages(file: Path, topics: list[str] | None, start_ns: int | None,
+    def _file_messages(self, file: Path, topics: list[str] | None, start_ns: int | None,
                        end_ns: int | None) -> Iterator[tuple[str, str, int, str, bytes]]:
+        if file in self.incomplete_files:
+            yield from _linear_messages(file, topics, start_ns, end_ns)
+            return
         from mcap.reader import make_reader
 
         with file.open("rb") as stream:
@@ -906,3 +890,70 @@ class BagReader:
                     log_time_order=True):
                 yield (channel.topic, schema.name if schema else "", message.log_time,
                        channel.message_encoding, message.data)
+
+
+def _records(file: Path, complete: list[bool]) -> Iterator[Any]:
+    """Every record of a file in file order, chunks opened; stops at a truncated tail.
+
+    ``complete`` gets False appended when the file ends before its footer.
+    """
+    from mcap.records import Footer
+    from mcap.stream_reader import StreamReader
+
+    with file.open("rb") as stream:
+        try:
+            for record in StreamReader(stream).records:
+                yield record
+                if isinstance(record, Footer):
+                    return
+        except Exception:  # noqa: BLE001 - any decoding error past the last whole record
+            pass
+    complete.append(False)
+
+
+def _scan(file: Path) -> tuple[dict, dict, dict, int | None, int | None, list, bool]:
+    """Schemas, channels, counts, time range and metadata records by reading a file through."""
+    from mcap.records import Channel, Message, Metadata, Schema
+
+    schemas: dict = {}
+    channels: dict = {}
+    counts: dict[int, int] = {}
+    metadata: list = []
+    start = end = None
+    complete: list[bool] = []
+    for record in _records(file, complete):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Metadata):
+            metadata.append(record)
+        elif isinstance(record, Message):
+            counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+            start = record.log_time if start is None else min(start, record.log_time)
+            end = record.log_time if end is None else max(end, record.log_time)
+    return schemas, channels, counts, start, end, metadata, not complete
+
+
+def _linear_messages(file: Path, topics: list[str] | None, start_ns: int | None,
+                     end_ns: int | None) -> Iterator[tuple[str, str, int, str, bytes]]:
+    """Messages of a file without index, in file order (rosbag2 writes them in time order)."""
+    from mcap.records import Channel, Message, Schema
+
+    schemas: dict = {}
+    channels: dict = {}
+    for record in _records(file, []):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None or (topics is not None and channel.topic not in topics):
+                continue
+            if (start_ns is not None and record.log_time < start_ns) or (
+                    end_ns is not None and record.log_time >= end_ns):
+                continue
+            schema = schemas.get(channel.schema_id)
+            yield (channel.topic, schema.name if schema else "", record.log_time,
+                   channel.message_encoding, record.data)

@@ -11,9 +11,9 @@ import json
 import sys
 from pathlib import Path
 
-from .controllers import CONTROLLERS, timing_adapter_for, with_footprint
+from .controllers import CONTROLLERS, run_controller, with_footprint
 from .core.errors import ConfigError, IsmpcError
-from .core.simulation import Push, simulate
+from .core.simulation import Push
 from .robots import load_robot
 
 
@@ -34,7 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--sta", choices=("on", "off"), default="on",
                      help="step timing adaptation (default on; off still records F_est)")
     sim.add_argument("--controller", choices=CONTROLLERS,
-                     help="controller (ismpc = --sta off, ismpc-sta = --sta on)")
+                     help="controller (ismpc = --sta off, ismpc-sta = --sta on, dcm-sta = the "
+                          "DCM step timing baseline)")
     sim.add_argument("--footprint", type=float, metavar="D",
                      help="ZMP region size d_z on both axes [m] (default: the params file)")
     sim.add_argument("--backend", help="QP backend (default: the robot's qp_backend)")
@@ -58,8 +59,19 @@ def _parser() -> argparse.ArgumentParser:
                     help="override a parameter of the params file (repeatable)")
     sw.add_argument("--json", metavar="OUT", help="write the interval and every run as JSON")
 
+    dm = sub.add_parser("demo", help="the node graph on the LIP plant, recorded to MCAP")
+    dm.add_argument("--robot", default="hrp4")
+    dm.add_argument("--push", type=float, nargs=4, metavar=("FX", "FY", "T0", "DUR"),
+                    default=None, help="push (default: the paper's V-A push for hrp4, a "
+                    "frontal 12 N push at 2.7 s for nao)")
+    dm.add_argument("--sta", choices=("on", "off"), default="on")
+    dm.add_argument("--duration", type=float, default=8.0, metavar="S")
+    dm.add_argument("--out", default="out/demo", metavar="DIR")
+
     rep = sub.add_parser("reproduce", help="sweep a section of the paper, table beside its own")
-    rep.add_argument("--section", default="V-A", help="V-A (default)")
+    rep.add_argument("--section", default="V-A", help="V-A (default) or V-B")
+    rep.add_argument("--push-time", type=float, metavar="T0",
+                     help="push start [s] (default: the section's)")
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a parameter of the params file (repeatable)")
     rep.add_argument("--json", metavar="OUT", help="also write the table as JSON")
@@ -108,9 +120,9 @@ def _simulate(args: argparse.Namespace) -> int:
         "push": list(args.push) if args.push else None,
         "backend": args.backend or config.qp_backend,
     }
-    result = simulate(config, args.duration, velocity_mps=tuple(args.velocity)
-                      if args.velocity else None, push=push, backend=args.backend,
-                      settings=settings, timing_adapter=timing_adapter_for(controller, config))
+    result = run_controller(controller, config, args.duration,
+                            velocity_mps=tuple(args.velocity) if args.velocity else None,
+                            push=push, backend=args.backend, settings=settings)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     document = result.as_json()
@@ -134,7 +146,7 @@ def timing_summary(ticks: list[dict]) -> list[str]:
     first: dict[tuple[float, int], dict] = {}
     for tick in ticks:
         status = tick.get("sta_status")
-        if status in (None, "nominal", "disabled", "no_step"):
+        if status in (None, "nominal", "disabled", "no_step") or "support_ramp_s" not in tick:
             continue
         step = round(tick["support_ramp_s"][0], 6), tick["support_side"]
         entry = first.setdefault(step, {"from": tick["candidate_next_landing_s"],
@@ -148,6 +160,25 @@ def timing_summary(ticks: list[dict]) -> list[str]:
             f"{entry['from']:.3f} -> {entry['to']:.3f} s ({entry['to'] - entry['from']:+.3f} s; "
             f"{', '.join(sorted(entry['rules']))})")
     return lines
+
+
+DEFAULT_PUSHES = {"hrp4": (97.5, -136.5, 2.7, 0.1), "nao": (12.0, 0.0, 2.7, 0.1)}
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from .graph import GraphRun, demo, format_summary
+
+    load_robot(args.robot)
+    push = tuple(args.push) if args.push else DEFAULT_PUSHES.get(args.robot)
+    if push is not None:
+        Push(push[:2], push[2], push[3])
+    if not (args.duration > 0.0):
+        raise ConfigError("duration", args.duration, "must be a positive number of seconds")
+    summary = demo(GraphRun(robot=args.robot, duration_s=args.duration, push=push,
+                            sta=args.sta == "on", out_dir=Path(args.out)))
+    print(format_summary(summary))
+    (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -179,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
             return _simulate(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "demo":
+            return _demo(args)
         if args.command == "reproduce":
             from .sweep import SECTIONS, format_reproduction, reproduce
 
@@ -187,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                                   f"must be one of {', '.join(SECTIONS)}")
             overrides = parse_overrides(args.set)
             load_robot(SECTIONS[args.section]["robot"], overrides)
-            report = reproduce(args.section, overrides)
+            report = reproduce(args.section, overrides, push_time_s=args.push_time)
             print(format_reproduction(report))
             if args.json:
                 Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -14,8 +14,8 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from .controllers import timing_adapter_for, with_footprint
-from .core.simulation import Push, simulate
+from .controllers import run_controller, with_footprint
+from .core.simulation import Push
 from .robots import load_robot
 
 RECOVERY_TIME_S = 5.0
@@ -41,8 +41,8 @@ def withstands(spec: SweepSpec, force_n: float) -> bool:
     config = with_footprint(load_robot(spec.robot, dict(spec.overrides)), spec.footprint_m)
     force = (force_n, 0.0) if spec.axis == "x" else (0.0, force_n)
     duration = spec.push_time_s + spec.push_duration_s + RECOVERY_TIME_S
-    result = simulate(config, duration, push=Push(force, spec.push_time_s, spec.push_duration_s),
-                      timing_adapter=timing_adapter_for(spec.controller, config))
+    result = run_controller(spec.controller, config, duration,
+                            push=Push(force, spec.push_time_s, spec.push_duration_s))
     return not result.fell
 
 
@@ -111,19 +111,29 @@ PAPER_RANGES: dict[tuple[str, str, str], tuple[float, float]] = {
     ("V-A", "ismpc-sta", "y"): (-273.0, 124.8),
     ("V-A", "ismpc", "x"): (-136.5, 144.2),
     ("V-A", "ismpc", "y"): (-93.6, 97.5),
+    ("V-B", "ismpc-sta", "x"): (-288.6, 290.0),
+    ("V-B", "ismpc-sta", "y"): (-46.8, 245.7),
+    ("V-B", "dcm-sta", "x"): (-265.2, 265.2),
+    ("V-B", "dcm-sta", "y"): (-31.2, 222.3),
 }
 
 #: what each section of the paper sweeps: robot, controllers, push time, footprint
 SECTIONS: dict[str, dict[str, Any]] = {
     "V-A": {"robot": "hrp4", "controllers": ("ismpc-sta", "ismpc"), "push_time_s": 2.7,
             "footprint_m": None},
+    # d_z = 0.01 m mimics point feet for IS-MPC; the DCM method has point feet anyway. The push
+    # comes at the start of a single support of IS-MPC with the left foot swinging.
+    "V-B": {"robot": "hrp4", "controllers": ("ismpc-sta", "dcm-sta"), "push_time_s": 3.2,
+            "footprint_m": 0.01},
 }
 
 
 def reproduce(section: str, overrides: dict[str, object] | None = None,
-              workers: int = 2) -> dict[str, Any]:
+              workers: int = 2, push_time_s: float | None = None) -> dict[str, Any]:
     """Sweep every controller and axis of a section of the paper; rows beside the paper's."""
-    setup = SECTIONS[section]
+    setup = dict(SECTIONS[section])
+    if push_time_s is not None:
+        setup["push_time_s"] = push_time_s
     rows = []
     for controller in setup["controllers"]:
         for axis in ("x", "y"):
@@ -135,6 +145,7 @@ def reproduce(section: str, overrides: dict[str, object] | None = None,
                          "interval_n": result["interval_n"], "paper_n": paper,
                          "runs": len(result["runs"]), "wall_time_s": result["wall_time_s"]})
     return {"section": section, "overrides": dict(overrides or {}), "rows": rows,
+            "push_time_s": setup["push_time_s"], "footprint_m": setup["footprint_m"],
             "ratios": _ratios(rows, setup["controllers"])}
 
 
@@ -156,7 +167,9 @@ def _ratios(rows: list[dict[str, Any]], controllers: tuple[str, ...]) -> dict[st
 
 def format_reproduction(report: dict[str, Any]) -> str:
     """The comparison table of a reproduction."""
-    lines = [f"Sect. {report['section']} push ranges (bisection to 1 N)"
+    lines = [f"Sect. {report['section']} push ranges (bisection to 1 N), push at "
+             f"{report['push_time_s']:g} s for 0.1 s"
+             + (f", d_z = {report['footprint_m']:g} m" if report["footprint_m"] else "")
              + (f", overrides {report['overrides']}" if report["overrides"] else ""),
              f"  {'controller':<12}{'axis':<6}{'ours [N]':>22}{'paper [N]':>22}"
              f"{'min diff':>10}{'max diff':>10}"]

@@ -149,7 +149,7 @@ class ClosedLoop:
                                   backend)
         self.mpc = self.gait.mpc
         self.timing_adapter = timing_adapter
-        self.state = np.zeros((2, 3))  # CoM and ZMP at the midpoint between the feet, at rest
+        self.state = feasible_start(config, self.schedule.window(0.0))
         self.tick = 0
 
     @property
@@ -216,6 +216,26 @@ class ClosedLoop:
         if failure:
             record["fell"] = failure
         return record
+
+
+def feasible_start(config: RobotConfig, plan: FootstepPlan,
+                   margin_m: float = 5e-3) -> np.ndarray:
+    """LIP state at rest: CoM and ZMP at the midpoint of the feet, when that is feasible.
+
+    With a very small footprint (d_z = 0.01 m) the midpoint lies outside the feasibility
+    region F^0 of the first step (QP-MPC would be infeasible at t = 0); the CoM and the ZMP
+    then start, still at rest, at the middle of F^0 on that axis (toward the first support
+    foot). `margin_m` covers QP-MPC's discretization of the first interval.
+    """
+    from .feasibility import feasibility_coefficients
+
+    bounds = feasibility_coefficients(0.0, plan, config).bounds()
+    state = np.zeros((2, 3))
+    for axis in range(2):
+        lo, hi = bounds[2 * axis], bounds[2 * axis + 1]
+        if not lo + margin_m <= 0.0 <= hi - margin_m:
+            state[axis, 0] = state[axis, 2] = 0.5 * (lo + hi)
+    return state
 
 
 def standing_feet(schedule: GaitSchedule) -> dict[int, np.ndarray]:

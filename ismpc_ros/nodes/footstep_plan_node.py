@@ -42,6 +42,7 @@ class FootstepPlanNode(Node):
                                                     first_support_side=RIGHT)
         self.external_plan = False
         self.last_cycle_ns: int | None = None
+        self.last_output: Path | None = None
         # cycle k needs com_state(k) and, after the first, footsteps(k-1) and adapted(k-1)
         self.inputs = CycleInputs(("state", "footsteps", "adapted"))
         self.timer = CycleTimer(self.config.sampling_time_s)
@@ -83,7 +84,11 @@ class FootstepPlanNode(Node):
     # --- cycle ----------------------------------------------------------------------------------
     def on_state(self, msg: Odometry) -> None:
         """com_state of t_k: the trigger of cycle k."""
-        self.inputs.offer("state", time_to_ns(msg.header.stamp), msg)
+        stamp = time_to_ns(msg.header.stamp)
+        if stamp == self.last_cycle_ns and self.last_output is not None:
+            self.pub_plan.publish(self.last_output)  # the plant resent: our answer was lost
+            return
+        self.inputs.offer("state", stamp, msg)
         self.process()
 
     def on_footsteps(self, msg: Path) -> None:
@@ -133,7 +138,8 @@ class FootstepPlanNode(Node):
                 target = (upcoming.x_m, upcoming.y_m)
             self.schedule.land(*target)
         plan = self.schedule.window(t)
-        self.pub_plan.publish(plan_to_path(plan, t))
+        self.last_output = plan_to_path(plan, t)
+        self.pub_plan.publish(self.last_output)
         self.last_cycle_ns = stamp_ns
         self.timer.stop()
         if (stamp_ns // self.delta_ns) % 20 == 0:

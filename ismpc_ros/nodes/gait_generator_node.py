@@ -54,6 +54,7 @@ class GaitGeneratorNode(Node):
         self.inputs = CycleInputs(("plan", "state"))
         self.timer = CycleTimer(self.config.sampling_time_s)
         self.last_cycle_ns: int | None = None
+        self.last_outputs: tuple = ()
         self.region: tuple[float, float, float, float] | None = None
         self.failures = 0
         self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, "reference",
@@ -69,7 +70,13 @@ class GaitGeneratorNode(Node):
 
     def on_plan(self, msg: Path) -> None:
         """Timing of cycle t_k."""
-        self.inputs.offer("plan", time_to_ns(msg.header.stamp), msg)
+        stamp = time_to_ns(msg.header.stamp)
+        if stamp == self.last_cycle_ns and self.last_outputs:
+            for pub, out in zip((self.pub_reference, self.pub_footsteps), self.last_outputs):
+                if out is not None:
+                    pub.publish(out)  # resent upstream: ours was lost
+            return
+        self.inputs.offer("plan", stamp, msg)
         self.process()
 
     def on_state(self, msg: Odometry) -> None:
@@ -119,9 +126,11 @@ class GaitGeneratorNode(Node):
         zmp_next = self.zmp + cfg.sampling_time_s * velocity
         next_state = self.lip.step(state, velocity, cfg.sampling_time_s)
         sample = self._sample(stamp_ns, state, next_state, velocity, feet_now)
-        self.pub_reference.publish(reference_to_msg(sample))
+        reference = reference_to_msg(sample)
         footsteps = chosen_footsteps_to_path(
             plan, solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)], t)
+        self.last_outputs = (reference, footsteps)
+        self.pub_reference.publish(reference)
         self.pub_footsteps.publish(footsteps)
         self.zmp = zmp_next
         self.timer.stop()
@@ -163,10 +172,13 @@ class GaitGeneratorNode(Node):
                         [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
         sample = ReferenceSample(stamp_ns, self.config.sampling_time_s, now, vel, now.copy(),
                                  vel.copy())
-        self.pub_reference.publish(reference_to_msg(sample))
-        if plan is not None:
-            self.pub_footsteps.publish(chosen_footsteps_to_path(plan, np.zeros((0, 2)),
-                                                                stamp_ns * 1e-9))
+        reference = reference_to_msg(sample)
+        footsteps = (chosen_footsteps_to_path(plan, np.zeros((0, 2)), stamp_ns * 1e-9)
+                     if plan is not None else None)
+        self.last_outputs = (reference, footsteps)
+        self.pub_reference.publish(reference)
+        if footsteps is not None:
+            self.pub_footsteps.publish(footsteps)
         self.timer.stop()
         values = dict(self.timer.summary())
         values["qp_failures"] = self.failures

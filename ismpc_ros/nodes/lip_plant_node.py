@@ -40,6 +40,9 @@ class LipPlantNode(Node):
         self.config = declare_robot_config(self)
         self.declare_parameter("duration_s", 0.0)  # 0: run until stopped
         self.declare_parameter("resend_period_s", 0.2)
+        # start only when this many subscribers listen to com_state (the graph is connected)
+        self.declare_parameter("min_subscribers", 0)
+        self.min_subscribers = int(self.get_parameter("min_subscribers").value)
         self.duration_ns = seconds_to_ns(float(self.get_parameter("duration_s").value))
         self.delta_ns = seconds_to_ns(self.config.sampling_time_s)
         self.lip = LipModel(self.config.eta, self.config.mass_kg)
@@ -60,7 +63,8 @@ class LipPlantNode(Node):
         # a wall-clock timer: sim time stands still until the first cycle is answered
         self.create_timer(float(self.get_parameter("resend_period_s").value), self.on_resend,
                           clock=Clock_(clock_type=ClockType.STEADY_TIME))
-        self.publish_state()
+        if self.min_subscribers <= 0:
+            self.publish_state()
 
     # --- inputs ---------------------------------------------------------------------------------
     def on_wrench(self, msg: WrenchStamped) -> None:
@@ -82,7 +86,8 @@ class LipPlantNode(Node):
     def on_resend(self) -> None:
         """Until the controller answers the first cycle, keep offering it (discovery)."""
         if not self.started and not self.finished:
-            self.publish_state()
+            if self.pub_state.get_subscription_count() >= self.min_subscribers:
+                self.publish_state()
 
     def on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         """Integrate [t_k, t_{k+1}) under the reference of cycle t_k."""

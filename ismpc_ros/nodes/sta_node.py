@@ -44,6 +44,7 @@ class StaNode(Node):
         self.touchdown_s = 0.0
         self.statuses: dict[str, int] = {}
         self.last_cycle_ns: int | None = None
+        self.last_output: Path | None = None
         self.pub_adapted = self.create_publisher(Path, "adapted_timing", CYCLE_QOS)
         self.pub_region = self.create_publisher(PolygonStamped, "feasibility_region", CYCLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -55,7 +56,11 @@ class StaNode(Node):
 
     def on_plan(self, msg: Path) -> None:
         """Timing of cycle t_k."""
-        self.inputs.offer("plan", time_to_ns(msg.header.stamp), msg)
+        stamp = time_to_ns(msg.header.stamp)
+        if stamp == self.last_cycle_ns and self.last_output is not None:
+            self.pub_adapted.publish(self.last_output)  # resent upstream: ours was lost
+            return
+        self.inputs.offer("plan", stamp, msg)
         self.process()
 
     def on_state(self, msg: Odometry) -> None:
@@ -113,13 +118,15 @@ class StaNode(Node):
             decision = self.adapter.adapt(t, plan, state, context)
         except IsmpcError as exc:
             self.get_logger().error(f"cycle {t:.3f} s: STA skipped ({exc})")
+            self.last_output = got["plan"]
             self.pub_adapted.publish(got["plan"])
             self.timer.stop()
             return
         self.statuses[decision.status] = self.statuses.get(decision.status, 0) + 1
         if decision.landing_time_s is not None:
             plan = plan.retimed(decision.landing_time_s, in_ds)
-        self.pub_adapted.publish(plan_to_path(plan, t))
+        self.last_output = plan_to_path(plan, t)
+        self.pub_adapted.publish(self.last_output)
         report = decision.report
         if "xu_min" in report:
             self.pub_region.publish(region_to_polygon(

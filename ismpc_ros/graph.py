@@ -1,0 +1,437 @@
+"""Run the whole node graph on the embedded LIP plant: the main job, ``python -m ismpc_ros demo``.
+
+Every node runs as its own process, started with the executable ``ros2 run ismpc_ros <node>``
+would start (``lib/ismpc_ros/<node>`` of the installed package when the ament index knows it,
+otherwise the same entry point from the source tree). This process records every topic to
+``DIR/demo.mcap`` in rosbag2's MCAP layout, publishes the push (ahead of time, on
+``external_wrench``) and, optionally, a footstep plan or a velocity command; when the plant has
+run its duration it stops the graph, reads the bag back, draws ``DIR/demo.png`` and summarizes.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .robots import params_directory
+
+NODES = ("footstep_plan_node", "sta_node", "gait_generator_node", "lip_plant_node")
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass
+class GraphRun:
+    """What a graph run is asked to do."""
+
+    robot: str = "hrp4"
+    duration_s: float = 8.0
+    push: tuple[float, float, float, float] | None = None  # fx, fy, t0, duration
+    sta: bool = True
+    out_dir: Path = Path("out/demo")
+    cmd_vel: tuple[float, float] | None = None  # published on cmd_vel, about once a second
+    footstep_plan: Any = None  # a nav_msgs/Path to publish on footstep_plan
+    domain_id: int | None = None
+    timeout_s: float = 600.0
+    extra_parameters: dict[str, Any] = field(default_factory=dict)
+
+
+def executable_command(name: str) -> list[str]:
+    """How ``ros2 run ismpc_ros <name>`` starts a node: the installed executable if any."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+        try:
+            exe = Path(get_package_prefix("ismpc_ros")) / "lib" / "ismpc_ros" / name
+            if exe.is_file() and os.access(exe, os.X_OK):
+                return [str(exe)]
+        except (PackageNotFoundError, OSError, ValueError):
+            pass
+    except ImportError:  # pragma: no cover - ament_index_python is a requirement
+        pass
+    return [sys.executable, "-m", f"ismpc_ros.nodes.{name}"]
+
+
+def graph_environment(domain_id: int) -> dict[str, str]:
+    """The children's environment: ours (the rclpy wheels need it), one domain, localhost."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONPATH"] = str(REPO_ROOT) + (os.pathsep + env["PYTHONPATH"]
+                                          if env.get("PYTHONPATH") else "")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def _param_args(values: dict[str, Any]) -> list[str]:
+    out = []
+    for key, value in values.items():
+        text = str(value).lower() if isinstance(value, bool) else repr(value) if isinstance(
+            value, str) else str(value)
+        out += ["-p", f"{key}:={text}"]
+    return out
+
+
+def start_nodes(run: GraphRun, domain_id: int, log_dir: Path,
+                names: tuple[str, ...] = NODES) -> dict[str, subprocess.Popen]:
+    """Start nodes of the graph as separate processes."""
+    params = params_directory() / f"{run.robot}.yaml"
+    env = graph_environment(domain_id)
+    common = {"use_sim_time": True, **run.extra_parameters}
+    per_node = {
+        "sta_node": {"sta_enabled": run.sta},
+        "lip_plant_node": {"duration_s": float(run.duration_s),
+                           "min_subscribers": 4},  # plan, STA, gait generator, recorder
+    }
+    procs = {}
+    log_dir.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        values = dict(common)
+        values.update(per_node.get(name, {}))
+        cmd = executable_command(name) + ["--ros-args", "--params-file", str(params),
+                                          *_param_args(values)]
+        log = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+        procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                       cwd=str(REPO_ROOT))
+    return procs
+
+
+def stop_graph(procs: dict[str, subprocess.Popen]) -> dict[str, int | None]:
+    """Interrupt every node still running; returns the exit codes."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(2)  # SIGINT: rclpy shuts down cleanly
+    deadline = time.monotonic() + 10.0
+    codes = {}
+    for name, proc in procs.items():
+        try:
+            codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            codes[name] = proc.wait()
+    return codes
+
+
+#: topics of the graph and their types (anything else discovered is recorded too)
+GRAPH_TOPICS = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/com_state": "nav_msgs/msg/Odometry",
+    "/candidate_timing": "nav_msgs/msg/Path",
+    "/adapted_timing": "nav_msgs/msg/Path",
+    "/feasibility_region": "geometry_msgs/msg/PolygonStamped",
+    "/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+    "/footsteps": "nav_msgs/msg/Path",
+    "/planned_zmp": "nav_msgs/msg/Path",
+    "/markers": "visualization_msgs/msg/MarkerArray",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/external_wrench": "geometry_msgs/msg/WrenchStamped",
+    "/footstep_plan": "nav_msgs/msg/Path",
+    "/cmd_vel": "geometry_msgs/msg/Twist",
+}
+
+
+CONTROLLER_OUTPUTS = ("/candidate_timing", "/adapted_timing", "/feasibility_region",
+                      "/reference", "/footsteps")
+
+
+class Recorder:
+    """An rclpy node that writes every topic it sees to a rosbag2-layout MCAP bag."""
+
+    def __init__(self, node, writer) -> None:
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from .bag import message_class
+        from .nodes.common import LATCHED_QOS
+
+        self.node = node
+        self.writer = writer
+        self.subscribed: set[str] = set()
+        self.subscriptions: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        self.receive_ns: dict[str, dict[int, int]] = {"/com_state": {}, "/reference": {}}
+        self._message_class = message_class
+        self._qos = {"/footstep_plan": LATCHED_QOS, "/external_wrench": LATCHED_QOS}
+        # keep everything: the recorder must not lose a cycle when it falls behind
+        self._default_qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                                       history=HistoryPolicy.KEEP_LAST, depth=5000)
+        for topic, type_name in GRAPH_TOPICS.items():
+            self.subscribe(topic, type_name)
+
+    def subscribe(self, topic: str, type_name: str) -> None:
+        """Record one more topic (raw CDR, decoded later)."""
+        if topic in self.subscribed:
+            return
+        cls = self._message_class(type_name)
+        if cls is None:
+            return
+        self.subscribed.add(topic)
+        self.writer.add_topic(topic, type_name)
+        qos = self._qos.get(topic, self._default_qos)
+
+        def on_message(data: bytes, topic: str = topic) -> None:
+            now = time.time_ns()
+            self.writer.write(topic, data, now)
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+            if topic in self.receive_ns:
+                from rclpy.serialization import deserialize_message
+
+                msg = deserialize_message(data, cls)
+                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                self.receive_ns[topic].setdefault(stamp, now)
+
+        self.subscriptions[topic] = self.node.create_subscription(cls, topic, on_message, qos,
+                                                                  raw=True)
+
+    def connected(self) -> bool:
+        """True when every controller output topic has its publisher matched to us."""
+        return all(self.subscriptions[t].get_publisher_count() >= 1 for t in CONTROLLER_OUTPUTS)
+
+    def discover(self) -> None:
+        """Subscribe to topics that appeared since the last call."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if types and topic not in self.subscribed and not topic.startswith("/rosout"):
+                self.subscribe(topic, types[0])
+
+    def latencies_ms(self) -> np.ndarray:
+        """Per cycle: reception of the reference minus reception of the state [ms]."""
+        state, ref = self.receive_ns["/com_state"], self.receive_ns["/reference"]
+        common = sorted(set(state) & set(ref))
+        return np.array([(ref[s] - state[s]) * 1e-6 for s in common])
+
+
+def run_graph(run: GraphRun) -> dict[str, Any]:
+    """Start the graph, record it, stop it; returns paths, counts and latencies."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from msg_adapters.state import force_to_wrench, velocity_to_twist
+
+    from .bag import BagWriter
+    from .nodes.common import LATCHED_QOS
+
+    domain_id = run.domain_id if run.domain_id is not None else random.randint(1, 200)
+    out = Path(run.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bag_path = out / "demo.mcap"
+    if bag_path.exists():
+        bag_path.unlink()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    started = time.monotonic()
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        node = rclpy.create_node("ismpc_demo_recorder", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        from geometry_msgs.msg import Twist, WrenchStamped
+        from nav_msgs.msg import Path as PathMsg
+
+        with BagWriter(bag_path) as writer:
+            recorder = Recorder(node, writer)
+            pub_wrench = node.create_publisher(WrenchStamped, "/external_wrench", LATCHED_QOS)
+            pub_plan = node.create_publisher(PathMsg, "/footstep_plan", LATCHED_QOS)
+            pub_vel = node.create_publisher(Twist, "/cmd_vel", 10)
+            if run.push is not None:
+                fx, fy, t0, dur = run.push
+                pub_wrench.publish(force_to_wrench((fx, fy), t0))
+                pub_wrench.publish(force_to_wrench((0.0, 0.0), t0 + dur))
+            if run.footstep_plan is not None:
+                pub_plan.publish(run.footstep_plan)
+            controllers = tuple(n for n in NODES if n != "lip_plant_node")
+            procs = start_nodes(run, domain_id, out / "logs", controllers)
+            # the plant starts once the recorder hears every controller output
+            wait_until = time.monotonic() + 60.0
+            while not recorder.connected() and time.monotonic() < wait_until:
+                executor.spin_once(timeout_sec=0.05)
+            procs.update(start_nodes(run, domain_id, out / "logs", ("lip_plant_node",)))
+            plant = procs["lip_plant_node"]
+            last_discovery = 0.0
+            while plant.poll() is None:
+                executor.spin_once(timeout_sec=0.05)
+                if time.monotonic() - last_discovery > 1.0:
+                    recorder.discover()
+                    if run.cmd_vel is not None:
+                        pub_vel.publish(velocity_to_twist(run.cmd_vel))
+                    last_discovery = time.monotonic()
+                if time.monotonic() - started > run.timeout_s:
+                    break
+            # let the last messages in
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+            codes = stop_graph(procs)
+            latencies = recorder.latencies_ms()
+            counts = dict(recorder.counts)
+        node.destroy_node()
+    finally:
+        if procs:
+            stop_graph(procs)
+        rclpy.try_shutdown(context=context)
+    return {"bag": str(bag_path), "domain_id": domain_id, "exit_codes": codes,
+            "counts": counts, "latency_ms": latencies, "wall_time_s": time.monotonic() - started,
+            "logs": str(out / "logs")}
+
+
+def analyze_bag(bag_path: str | Path, eta: float) -> dict[str, Any]:
+    """Per-cycle records and node diagnostics read back from a graph bag."""
+    from msg_adapters.outputs import polygon_to_region
+    from msg_adapters.plans import path_to_plan
+    from msg_adapters.references import msg_to_reference
+
+    from .bag import BagReader
+
+    by_stamp: dict[int, dict[str, Any]] = {}
+    diagnostics: dict[str, dict[str, str]] = {}
+    chosen: dict[int, Any] = {}
+    wrenches = []
+    with BagReader(bag_path) as reader:
+        for topic, _type, _log_ns, msg in reader.messages():
+            if isinstance(msg, (bytes, bytearray, memoryview)):
+                continue
+            if topic == "/diagnostics":
+                for status in msg.status:
+                    diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+                    diagnostics[status.name]["message"] = status.message
+                continue
+            if topic == "/external_wrench":
+                wrenches.append(msg)
+                continue
+            if not hasattr(msg, "header"):
+                continue
+            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            entry = by_stamp.setdefault(stamp, {"t": stamp * 1e-9})
+            if topic == "/com_state":
+                p, v = msg.pose.pose.position, msg.twist.twist.linear
+                entry["com"] = [p.x, p.y]
+                entry["com_velocity"] = [v.x, v.y]
+            elif topic == "/reference":
+                sample = msg_to_reference(msg)
+                entry["zmp"] = sample.joint("zmp")[:2].tolist()
+                entry["l_sole"] = sample.joint("l_sole").tolist()
+                entry["r_sole"] = sample.joint("r_sole").tolist()
+            elif topic in ("/candidate_timing", "/adapted_timing"):
+                plan = path_to_plan(msg)
+                key = "candidate" if topic == "/candidate_timing" else "adapted"
+                entry[f"{key}_next_landing_s"] = plan.next_landing_time_s
+                if key == "adapted":
+                    entry["support_footstep"] = plan.positions_in_world[1].tolist()
+                    entry["support_side"] = int(plan.sides[1])
+                    entry["previous_footstep"] = plan.positions_in_world[0].tolist()
+                    entry["support_ramp_s"] = [float(plan.landing_times_s[1]),
+                                               float(plan.ds_end_times_s[1])]
+            elif topic == "/feasibility_region":
+                region = polygon_to_region(msg)
+                entry.update(dict(zip(("xu_min", "xu_max", "yu_min", "yu_max"), region)))
+            elif topic == "/footsteps":
+                chosen[stamp] = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+    ticks = []
+    for stamp in sorted(by_stamp):
+        entry = by_stamp[stamp]
+        if not {"com", "zmp", "support_footstep"} <= set(entry):
+            continue
+        com, vel = entry["com"], entry["com_velocity"]
+        entry["x_u"] = com[0] + vel[0] / eta
+        entry["y_u"] = com[1] + vel[1] / eta
+        if stamp in chosen:
+            entry["chosen_footsteps"] = chosen[stamp][2:]
+        ticks.append(entry)
+    return {"ticks": ticks, "diagnostics": diagnostics, "wrenches": len(wrenches)}
+
+
+def adaptations(ticks: list[dict[str, Any]]) -> list[dict[str, float]]:
+    """Steps whose landing time the STA node moved: candidate and adapted t_s^1."""
+    out: list[dict[str, float]] = []
+    for tick in ticks:
+        cand, adapted = tick.get("candidate_next_landing_s"), tick.get("adapted_next_landing_s")
+        if cand is None or adapted is None or abs(adapted - cand) < 1e-9:
+            continue
+        support = tuple(round(v, 6) for v in tick["support_footstep"])
+        if out and out[-1]["support"] == support:
+            out[-1]["adapted_s"] = adapted
+            out[-1]["until_s"] = tick["t"]
+        else:
+            out.append({"support": support, "from_s": tick["t"], "until_s": tick["t"],
+                        "candidate_s": cand, "adapted_s": adapted})
+    return out
+
+
+def demo(run: GraphRun) -> dict[str, Any]:
+    """The main job: run the graph, write demo.mcap and demo.png, return the summary."""
+    from .plotting import plot_run
+    from .robots import load_robot
+
+    config = load_robot(run.robot)
+    result = run_graph(run)
+    analysis = analyze_bag(result["bag"], config.eta)
+    ticks = analysis["ticks"]
+    plant = analysis["diagnostics"].get("ismpc_ros: lip_plant_node", {})
+    fell = plant.get("fell", "no")
+    gait = analysis["diagnostics"].get("ismpc_ros: gait_generator_node", {})
+    qp_failures = int(gait.get("qp_failures", "0"))
+    expected = int(round(run.duration_s / config.sampling_time_s))
+    latency = result["latency_ms"]
+    summary = {
+        "robot": run.robot,
+        "sta": run.sta,
+        "push": list(run.push) if run.push else None,
+        "cycles_recorded": len(ticks),
+        "cycles_expected": expected,
+        "recovered": fell == "no" and qp_failures == 0 and len(ticks) >= expected,
+        "fell": None if fell == "no" else fell,
+        "qp_failures": qp_failures,
+        "timing_adaptations": adaptations(ticks),
+        "latency_ms": ({"median": float(np.median(latency)),
+                        "p99": float(np.percentile(latency, 99)),
+                        "max": float(np.max(latency)), "cycles": int(latency.size)}
+                       if latency.size else None),
+        "nodes": {name.split(": ", 1)[-1]: values
+                  for name, values in analysis["diagnostics"].items()},
+        "bag": result["bag"],
+        "wall_time_s": result["wall_time_s"],
+        "exit_codes": result["exit_codes"],
+    }
+    document = {"parameters": config.as_dict(),
+                "settings": {"robot": run.robot, "push": summary["push"], "sta": run.sta},
+                "fell": not summary["recovered"],
+                "failure": None if summary["recovered"] else {
+                    "reason": summary["fell"] or f"{qp_failures} IS-MPC failures",
+                    "time_s": ticks[-1]["t"] if ticks else 0.0},
+                "ticks": ticks}
+    if ticks:
+        plot_run(document, Path(run.out_dir) / "demo.png",
+                 title=f"{run.robot} node graph, STA {'on' if run.sta else 'off'}")
+    summary["png"] = str(Path(run.out_dir) / "demo.png")
+    return summary
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The short text the demo prints."""
+    lines = [f"{summary['robot']} node graph (STA {'on' if summary['sta'] else 'off'}), "
+             f"{summary['cycles_recorded']}/{summary['cycles_expected']} cycles recorded, "
+             f"push {summary['push']}: "
+             + ("RECOVERED" if summary["recovered"] else
+                f"FAILED ({summary['fell'] or str(summary['qp_failures']) + ' QP failures'})")]
+    for a in summary["timing_adaptations"]:
+        lines.append(f"  STA {a['from_s']:.2f}-{a['until_s']:.2f} s: next landing "
+                     f"{a['candidate_s']:.3f} -> {a['adapted_s']:.3f} s "
+                     f"({a['adapted_s'] - a['candidate_s']:+.3f} s)")
+    lat = summary["latency_ms"]
+    if lat:
+        lines.append(f"  state -> reference latency across processes: median {lat['median']:.2f}"
+                     f" ms, p99 {lat['p99']:.2f} ms over {lat['cycles']} cycles")
+    for name, values in sorted(summary["nodes"].items()):
+        if "cycle_ms_median" in values:
+            lines.append(f"  {name}: cycle {values['cycle_ms_median']} ms median, "
+                         f"{values['cycle_ms_p99']} ms p99, "
+                         f"{values.get('deadline_misses', 0)} deadline misses")
+    lines.append(f"  wrote {summary['bag']} and {summary['png']} "
+                 f"({summary['wall_time_s']:.1f} s wall)")
+    return "\n".join(lines)

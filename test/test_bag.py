@@ -1,0 +1,683 @@
+"""Bag I/O: rosbag2's MCAP layout both ways, checked against rosbag2's own bags and readers.
+
+Oracles: the reference bags (one recorded by rosbag2 itself, one by the Go MCAP library), the
+installed .msg/.json files, and two independent implementations (rosbags, mcap-ros2-support).
+Messages are always compared decoded, field by field, never as CDR bytes.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseStamped,
+    Quaternion,
+    Transform,
+    Twist,
+    Vector3,
+    Wrench,
+    WrenchStamped,
+)
+from mcap.reader import make_reader
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as NavPath
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import ColorRGBA, Header, String
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray, UVCoordinate
+
+from ismpc_ros.bag import (
+    DEFAULT_QOS,
+    SEPARATOR,
+    BagError,
+    BagReader,
+    BagWriter,
+    dump_yaml,
+    interface_file,
+    message_definition,
+    message_dependencies,
+    parse_qos_profiles,
+    qos_profiles_yaml,
+    type_description_hash,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _reference_dir() -> Path | None:
+    candidates = [os.environ.get("ISMPC_REFERENCE_BAGS"),
+                  REPO.parent / "shared" / "reference" / "bags", "/work/shared/reference/bags"]
+    for candidate in candidates:
+        if candidate and (Path(candidate) / "talker.mcap").is_file():
+            return Path(candidate)
+    return None
+
+
+REFERENCE = _reference_dir()
+needs_reference = pytest.mark.skipif(REFERENCE is None, reason="shared/reference/bags not found")
+
+T0 = 1_700_000_000_000_000_000
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _is_msg(value) -> bool:
+    return hasattr(type(value), "get_fields_and_field_types")
+
+
+def _plain(value):
+    """A scalar as a Python value: numpy scalars unwrapped, a one-byte ``bytes`` as an int."""
+    if isinstance(value, (bytes, bytearray)) and len(value) == 1:
+        return value[0]
+    return value.item() if hasattr(value, "item") else value
+
+
+def assert_same(expected, got, where: str = "msg") -> None:
+    """``got`` (rclpy, rosbags or mcap_ros2 object) holds ``expected``'s fields, recursively."""
+    for name, type_str in expected.get_fields_and_field_types().items():
+        want, have = getattr(expected, name), getattr(got, name)
+        path = f"{where}.{name}"
+        if type_str.startswith("sequence<") or type_str.endswith("]"):
+            want, have = list(want), list(have)
+            assert len(have) == len(want), f"{path}: {len(have)} items, expected {len(want)}"
+            for i, (w, h) in enumerate(zip(want, have)):
+                if _is_msg(w):
+                    assert_same(w, h, f"{path}[{i}]")
+                else:
+                    assert _plain(h) == _plain(w), f"{path}[{i}]: {h!r} != {w!r}"
+        elif _is_msg(want):
+            assert_same(want, have, path)
+        else:
+            assert _plain(have) == _plain(want), f"{path}: {have!r} != {want!r}"
+
+
+def header(i: int, frame: str) -> Header:
+    return Header(stamp=Time(sec=100 + i, nanosec=250_000_000 + i), frame_id=frame)
+
+
+def pose(i: int, k: int) -> Pose:
+    return Pose(position=Point(x=0.1 * k + i, y=-0.05 * k, z=0.75),
+                orientation=Quaternion(x=0.0, y=0.0, z=0.38268343236508984 * (k % 2),
+                                       w=0.9238795325112867 if k % 2 else 1.0))
+
+
+def twist(i: int) -> Twist:
+    return Twist(linear=Vector3(x=0.2 + i, y=-0.1, z=0.0),
+                 angular=Vector3(x=0.0, y=0.0, z=0.35 * (i + 1)))
+
+
+def sample_messages(i: int) -> list[tuple[str, object]]:
+    """One message of each type the package publishes, varied by ``i``."""
+    path = NavPath(header=header(i, "odom"), poses=[
+        PoseStamped(header=header(i, "odom"), pose=pose(i, k)) for k in range(3 + i)])
+    wrench = WrenchStamped(header=header(i, "l_sole"), wrench=Wrench(
+        force=Vector3(x=1.5, y=-2.25 * (i + 1), z=9.81), torque=Vector3(x=0.01, y=-0.02, z=0.0)))
+    odometry = Odometry(header=header(i, "odom"), child_frame_id="base_link")
+    odometry.pose.pose = pose(i, 1)
+    odometry.pose.covariance = [0.001 * (k + i) for k in range(36)]
+    odometry.twist.twist = twist(i)
+    odometry.twist.covariance = [-0.5 * k for k in range(36)]
+    trajectory = MultiDOFJointTrajectory(
+        header=header(i, "odom"), joint_names=["com", "left_foot", "right_foot"],
+        points=[MultiDOFJointTrajectoryPoint(
+            transforms=[Transform(translation=Vector3(x=0.01 * k, y=0.1, z=0.7),
+                                  rotation=Quaternion(w=1.0)) for k in range(3)],
+            velocities=[twist(i)] * 3, accelerations=[twist(i + 1)] * 3,
+            time_from_start=Duration(sec=k, nanosec=10_000_000 * k)) for k in range(2 + i)])
+    clock = Clock(clock=Time(sec=42 + i, nanosec=123_456_789))
+    diagnostics = DiagnosticArray(header=header(i, ""), status=[
+        DiagnosticStatus(level=DiagnosticStatus.WARN, name="ismpc: feasibility",
+                         message=f"margin low at step {i}", hardware_id="hrp4",
+                         values=[KeyValue(key="margin_m", value="0.0125"),
+                                 KeyValue(key="qp_status", value="solved")]),
+        DiagnosticStatus(level=DiagnosticStatus.OK, name="ismpc: solver", message="ok")])
+    marker = Marker(header=header(i, "odom"), ns="footsteps", id=7 + i, type=Marker.CUBE,
+                    action=Marker.ADD, pose=pose(i, 2), scale=Vector3(x=0.2, y=0.1, z=0.01),
+                    color=ColorRGBA(r=0.25, g=0.5, b=1.0, a=0.75),
+                    lifetime=Duration(sec=2, nanosec=500), frame_locked=True,
+                    points=[Point(x=float(k), y=0.5, z=0.0) for k in range(4)],
+                    colors=[ColorRGBA(r=1.0, g=0.0, b=0.0, a=1.0)] * 4, text="step",
+                    mesh_resource="package://ismpc_ros/foot.dae",
+                    uv_coordinates=[UVCoordinate(u=0.5, v=0.25)])
+    marker.texture.format = "png"
+    marker.texture.data = bytes(range(i, i + 16))
+    marker.mesh_file.filename = "foot.stl"
+    marker.mesh_file.data = b"solid foot\n"
+    markers = MarkerArray(markers=[marker, Marker(ns="com", id=1, action=Marker.DELETEALL)])
+    return [("/plan/com_path", path), ("/wrench/left", wrench), ("/odom", odometry),
+            ("/plan/trajectory", trajectory), ("/clock", clock), ("/diagnostics", diagnostics),
+            ("/markers", markers), ("/cmd_vel", twist(i))]
+
+
+TYPES = {
+    "/plan/com_path": "nav_msgs/msg/Path",
+    "/wrench/left": "geometry_msgs/msg/WrenchStamped",
+    "/odom": "nav_msgs/msg/Odometry",
+    "/plan/trajectory": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/markers": "visualization_msgs/msg/MarkerArray",
+    "/cmd_vel": "geometry_msgs/msg/Twist",
+}
+ROUNDS = 3
+BEST_EFFORT_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def write_samples(path: Path, **options) -> list[tuple[str, int, object]]:
+    """Write ROUNDS of sample_messages; returns (topic, log time, message) as written."""
+    written = []
+    with BagWriter(path, **options) as bag:
+        bag.add_topic("/odom", "nav_msgs/msg/Odometry", BEST_EFFORT_LATCHED)
+        for i in range(ROUNDS):
+            for k, (topic, message) in enumerate(sample_messages(i)):
+                t = T0 + i * 10_000_000 + k * 1_000
+                bag.write(topic, message, t, publish_time_ns=t - 500)
+                written.append((topic, t, message))
+    return written
+
+
+@pytest.fixture(scope="module")
+def sample_bag(tmp_path_factory):
+    """A bare .mcap of the sample messages (default layout: uncompressed chunks)."""
+    path = tmp_path_factory.mktemp("bags") / "samples.mcap"
+    return path, write_samples(path)
+
+
+@pytest.fixture(scope="module")
+def sample_dir(tmp_path_factory):
+    """The rosbag2 directory layout (metadata.yaml + <name>_0.mcap), zstd chunks."""
+    path = tmp_path_factory.mktemp("bags") / "samples_bag"
+    return path, write_samples(path, write_metadata_yaml=True, compression="zstd")
+
+
+def mcap_parts(path: Path):
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        return reader.get_header(), reader.get_summary(), list(reader.iter_metadata())
+
+
+# ------------------------------------------------------------------- reference bags
+
+
+@needs_reference
+def test_reads_rosbag2_recorded_only_topics():
+    bag = BagReader(REFERENCE / "only_topics.mcap")
+    assert {n: (t.type_name, t.message_count) for n, t in bag.topics.items()} == {
+        "/parameter_events": ("rcl_interfaces/msg/ParameterEvent", 7),
+        "/rosout": ("rcl_interfaces/msg/Log", 0),
+        "/events/write_split": ("rosbag2_interfaces/msg/WriteSplitEvent", 0),
+    }
+    rosout = bag.topics["/rosout"]
+    assert rosout.type_hash == type_description_hash("rcl_interfaces/msg/Log")
+    assert rosout.offered_qos_profiles[0]["durability"] == "transient_local"  # v8 ints read
+    assert rosout.offered_qos_profiles[0]["lifespan"] == {"sec": 10, "nsec": 0}
+    assert len(bag.topics["/parameter_events"].offered_qos_profiles) == 2
+    # the last rosbag2 record (the one written at close) is the bag's metadata
+    assert bag.metadata["version"] == 8 and bag.metadata["message_count"] == 7
+    assert bag.metadata["duration"]["nanoseconds"] == bag.end_time_ns - bag.start_time_ns
+    messages = list(bag)
+    assert len(messages) == 7
+    assert all(type(m.message).__name__ == "ParameterEvent" for m in messages)
+    assert {m.message.node for m in messages} == {"/introspection_client"}
+    assert [m.log_time_ns for m in messages] == sorted(m.log_time_ns for m in messages)
+    assert sum(len(m.message.new_parameters) for m in messages) > 0
+
+
+@needs_reference
+def test_reads_go_written_talker():
+    bag = BagReader(REFERENCE / "talker.mcap")
+    assert bag.metadata is None
+    assert {n: (t.type_name, t.message_count) for n, t in bag.topics.items()} == {
+        "/topic": ("std_msgs/msg/String", 10), "/rosout": ("rcl_interfaces/msg/Log", 10),
+        "/parameter_events": ("rcl_interfaces/msg/ParameterEvent", 0),
+    }
+    texts = [m.message.data for m in bag.messages(topics=["/topic"])]
+    assert texts == [f"Hello, world! {i}" for i in range(10)]
+    logs = [m.message for m in bag if m.topic == "/rosout"]
+    assert len(logs) == 10 and {log.name for log in logs} == {"minimal_publisher"}
+    with BagReader(REFERENCE / "talker.mcap", decode=False, topics=["/topic"]) as reader:
+        raw = [message for _topic, _type, _log_ns, message in reader.messages()]
+    assert len(raw) == 10 and all(isinstance(r, bytes) for r in raw)
+
+
+@needs_reference
+def test_definitions_built_as_rosbag2_does():
+    """Our ros2msg text has the block layout of rosbag2's, with the installed files' text."""
+    with (REFERENCE / "only_topics.mcap").open("rb") as stream:
+        schemas = {s.name: s.data.decode() for s in make_reader(stream).get_summary()
+                   .schemas.values()}
+    for type_name in ("rcl_interfaces/msg/ParameterEvent", "rcl_interfaces/msg/Log"):
+        encoding, ours = message_definition(type_name)
+        assert encoding == "ros2msg"
+        separator = f"\n{SEPARATOR}\nMSG: "
+        reference_blocks, our_blocks = schemas[type_name].split(separator), ours.split(separator)
+        assert [b.split("\n", 1)[0] for b in our_blocks[1:]] == \
+            [b.split("\n", 1)[0] for b in reference_blocks[1:]]
+        for block in our_blocks[1:]:
+            name, text = block.split("\n", 1)
+            package, short = name.split("/")
+            assert text == interface_file(package, "msg", short, ".msg").read_text()
+
+
+@needs_reference
+def test_yaml_layout_is_rosbag2s():
+    """dump_yaml reproduces yaml-cpp's output of rosbag2 byte for byte."""
+    _, summary, records = mcap_parts(REFERENCE / "only_topics.mcap")
+    for record in records:
+        text = record.metadata["serialized_metadata"]
+        assert dump_yaml(yaml.safe_load(text)) == text
+    for channel in summary.channels.values():
+        text = channel.metadata["offered_qos_profiles"]
+        assert dump_yaml(yaml.safe_load(text)) == text
+
+
+def _keys(value):
+    if isinstance(value, dict):
+        return {k: _keys(v) for k, v in value.items()}
+    if isinstance(value, list) and value:
+        return [_keys(value[0])]
+    return None
+
+
+@needs_reference
+def test_layout_mirrors_rosbag2(sample_bag):
+    path, written = sample_bag
+    header_rec, summary, records = mcap_parts(path)
+    ref_header, ref_summary, ref_records = mcap_parts(REFERENCE / "only_topics.mcap")
+    assert header_rec.profile == ref_header.profile == "ros2"
+    # rosbag2 writes its record at open and at close; we do as well
+    assert [r.name for r in records] == [r.name for r in ref_records] == ["rosbag2", "rosbag2"]
+    assert set(records[-1].metadata) == {"serialized_metadata"}
+    final = yaml.safe_load(records[-1].metadata["serialized_metadata"])
+    reference = yaml.safe_load(ref_records[-1].metadata["serialized_metadata"])
+    reference_keys = _keys(reference)
+    # Jazzy (metadata version 9) stores each topic's QoS as a YAML list, not a string
+    reference_keys["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"] = [
+        _keys(yaml.safe_load(next(iter(ref_summary.channels.values()))
+                             .metadata["offered_qos_profiles"]))[0]]
+    assert _keys(final) == reference_keys
+    assert final["version"] == 9 and final["ros_distro"] == "jazzy"
+    assert final["storage_identifier"] == "mcap" and final["custom_data"] is None
+    assert final["relative_file_paths"] == [path.name]
+    times = [t for _, t, _ in written]
+    assert final["message_count"] == len(written) == summary.statistics.message_count
+    assert final["starting_time"]["nanoseconds_since_epoch"] == min(times)
+    assert final["duration"]["nanoseconds"] == max(times) - min(times)
+    assert final["files"] == [{"path": path.name, "starting_time": final["starting_time"],
+                               "duration": final["duration"],
+                               "message_count": len(written)}]
+    topics = {t["topic_metadata"]["name"]: t for t in final["topics_with_message_count"]}
+    assert {n: t["topic_metadata"]["type"] for n, t in topics.items()} == TYPES
+    assert all(t["message_count"] == ROUNDS for t in topics.values())
+    opened = yaml.safe_load(records[0].metadata["serialized_metadata"])
+    assert opened["message_count"] == 0 and opened["topics_with_message_count"] == []
+    assert opened["starting_time"]["nanoseconds_since_epoch"] == 2**63 - 1
+    # schemas: one per type, ros2msg, named pkg/msg/Name; channels: cdr + rosbag2's keys
+    assert sorted(s.name for s in summary.schemas.values()) == sorted(TYPES.values())
+    assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+    ref_keys = {frozenset(c.metadata) for c in ref_summary.channels.values()}
+    for channel in summary.channels.values():
+        assert channel.message_encoding == "cdr"
+        assert frozenset(channel.metadata) in ref_keys
+        type_name = summary.schemas[channel.schema_id].name
+        digest = type_description_hash(type_name)
+        assert digest.startswith("RIHS01_") and channel.metadata["topic_type_hash"] == digest
+        assert topics[channel.topic]["topic_metadata"]["type_description_hash"] == digest
+        profiles = yaml.safe_load(channel.metadata["offered_qos_profiles"])
+        assert topics[channel.topic]["topic_metadata"]["offered_qos_profiles"] == profiles
+        expected = (parse_qos_profiles(qos_profiles_yaml(BEST_EFFORT_LATCHED))
+                    if channel.topic == "/odom" else [DEFAULT_QOS])
+        assert profiles == expected
+    # indexed for seeking; chunks uncompressed by default, as rosbag2's MCAP plugin
+    assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {""}
+    assert all(c.message_index_offsets for c in summary.chunk_indexes)
+    assert summary.metadata_indexes and len(summary.metadata_indexes) == 2
+
+
+def test_default_qos_profile():
+    (profile,) = yaml.safe_load(qos_profiles_yaml())
+    assert (profile["history"], profile["depth"], profile["reliability"],
+            profile["durability"]) == ("keep_last", 10, "reliable", "volatile")
+    latched = parse_qos_profiles(qos_profiles_yaml(BEST_EFFORT_LATCHED))[0]
+    assert (latched["depth"], latched["reliability"], latched["durability"]) == (
+        1, "best_effort", "transient_local")
+    # rosbag2 v8 integers and v9 names give the same profile
+    v8 = {"history": 1, "depth": 5, "reliability": 2, "durability": 1, "liveliness": 1,
+          "deadline": {"sec": 9223372036, "nsec": 854775807}}
+    assert parse_qos_profiles(dump_yaml([v8])) == parse_qos_profiles(qos_profiles_yaml(
+        {"history": "keep_last", "depth": 5, "reliability": "best_effort",
+         "durability": "transient_local", "liveliness": "automatic",
+         "deadline": {"sec": 9223372036, "nsec": 854775807}}))
+    with pytest.raises(ValueError):
+        qos_profiles_yaml({"reliability": "sometimes"})
+
+
+# -------------------------------------------------------------------- definitions
+
+
+def test_message_dependencies_parse_msg_syntax():
+    text = "\n".join([
+        "# a comment: pkg/NotAType field",
+        "uint8 KIND_A=1  # constant",
+        "string NAME=\"a # not a comment\"",
+        "Header header",
+        "geometry_msgs/Pose[] poses",
+        "geometry_msgs/msg/Twist[<=4] twists",
+        "Step[3] steps",
+        "float64[36] covariance",
+        "string<=16 label",
+        "wstring w",
+        "int32 count 7",
+        "  builtin_interfaces/Duration   horizon   # indented, with a comment",
+        "bool[] flags [true, false]",
+    ])
+    assert message_dependencies(text, "ismpc_msgs") == {
+        "std_msgs/Header", "geometry_msgs/Pose", "geometry_msgs/Twist", "ismpc_msgs/Step",
+        "builtin_interfaces/Duration"}
+
+
+def test_definition_lists_every_dependency_once_depth_first_sorted():
+    encoding, text = message_definition("nav_msgs/msg/Path")
+    assert encoding == "ros2msg"
+    assert text.startswith(interface_file("nav_msgs", "msg", "Path", ".msg").read_text())
+    names = [line[5:] for line in text.splitlines() if line.startswith("MSG: ")]
+    # Path -> {geometry_msgs/PoseStamped, std_msgs/Header}; PoseStamped -> {Pose, Header};
+    # Pose -> {Point, Quaternion}; Header -> {builtin_interfaces/Time}
+    assert names == ["geometry_msgs/PoseStamped", "geometry_msgs/Pose", "geometry_msgs/Point",
+                     "geometry_msgs/Quaternion", "std_msgs/Header", "builtin_interfaces/Time"]
+    assert text.count(f"\n{SEPARATOR}\nMSG: ") == len(names)
+    _, markers = message_definition("visualization_msgs/msg/MarkerArray")
+    names = [line[5:] for line in markers.splitlines() if line.startswith("MSG: ")]
+    assert len(names) == len(set(names)) and "sensor_msgs/CompressedImage" in names
+    assert message_definition("visualization_msgs/MarkerArray")[1] == markers
+
+
+@pytest.fixture
+def fake_prefix(tmp_path, monkeypatch):
+    """An ament prefix with a .msg package and a package with only .idl files."""
+    import ismpc_ros.bag as bag_module
+
+    prefix = tmp_path / "install"
+    files = {
+        "ismpc_fake_msgs/msg/Step.msg": "# a step\nHeader header\nFoot foot\nfloat64[3] p\n",
+        "ismpc_fake_msgs/msg/Foot.msg": "uint8 LEFT=0\nuint8 side\n",
+        "ismpc_idl_msgs/msg/Blob.idl": '#include "std_msgs/msg/Header.idl"\n\nmodule x {};\n',
+    }
+    for relative, text in files.items():
+        (prefix / "share" / relative).parent.mkdir(parents=True, exist_ok=True)
+        (prefix / "share" / relative).write_text(text)
+    index = prefix / "share" / "ament_index" / "resource_index" / "packages"
+    index.mkdir(parents=True)
+    for package in ("ismpc_fake_msgs", "ismpc_idl_msgs"):
+        (index / package).write_text("")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
+    caches = (bag_module.share_directories, bag_module.message_definition,
+              bag_module.type_description_hash)
+    for cached in caches:
+        cached.cache_clear()
+    yield prefix / "share"
+    for cached in caches:
+        cached.cache_clear()
+
+
+def test_definitions_found_through_ament_index_with_idl_fallback(fake_prefix, tmp_path):
+    def installed(relative):
+        package, namespace, file = relative.split("/")
+        name, suffix = file.split(".")
+        return interface_file(package, namespace, name, f".{suffix}")
+
+    encoding, text = message_definition("ismpc_fake_msgs/msg/Step")
+    sep = f"\n{SEPARATOR}\n"
+    assert encoding == "ros2msg"
+    assert text == (
+        (fake_prefix / "ismpc_fake_msgs/msg/Step.msg").read_text()
+        + f"{sep}MSG: ismpc_fake_msgs/Foot\n" + (fake_prefix / "ismpc_fake_msgs/msg/Foot.msg")
+        .read_text()
+        + f"{sep}MSG: std_msgs/Header\n" + installed("std_msgs/msg/Header.msg").read_text()
+        + f"{sep}MSG: builtin_interfaces/Time\n"
+        + installed("builtin_interfaces/msg/Time.msg").read_text())
+    encoding, text = message_definition("ismpc_idl_msgs/msg/Blob")
+    assert encoding == "ros2idl"
+    assert text == (
+        f"{SEPARATOR}\nIDL: ismpc_idl_msgs/msg/Blob\n"
+        + (fake_prefix / "ismpc_idl_msgs/msg/Blob.idl").read_text()
+        + f"{sep}IDL: std_msgs/msg/Header\n" + installed("std_msgs/msg/Header.idl").read_text()
+        + f"{sep}IDL: builtin_interfaces/msg/Time\n"
+        + installed("builtin_interfaces/msg/Time.idl").read_text())
+    with BagWriter(tmp_path / "fake.mcap") as bag:
+        bag.add_topic("/step", "ismpc_fake_msgs/msg/Step")
+        bag.add_topic("/blob", "ismpc_idl_msgs/msg/Blob")
+    topics = BagReader(tmp_path / "fake.mcap").topics
+    assert (topics["/step"].schema_encoding, topics["/blob"].schema_encoding) == (
+        "ros2msg", "ros2idl")
+    assert topics["/step"].type_hash == ""  # no .json type description installed
+
+
+def test_unknown_definition_is_a_clear_error(tmp_path):
+    with BagWriter(tmp_path / "x.mcap") as bag, pytest.raises(LookupError, match="no .msg"):
+        bag.add_topic("/x", "no_such_pkg/msg/Thing")
+
+
+# ------------------------------------------------------------------------ round trip
+
+
+def _check_round_trip(reader: BagReader, written) -> None:
+    got = list(reader)
+    assert [(m.topic, m.log_time_ns) for m in got] == [(tp, t) for tp, t, _ in written]
+    for message, (topic, _, expected) in zip(got, written):
+        assert message.type_name == TYPES[topic]
+        assert type(message.message) is type(expected)
+        assert_same(expected, message.message, topic)
+
+
+def test_round_trip_bare_mcap(sample_bag):
+    path, written = sample_bag
+    reader = BagReader(path)
+    assert {n: t.type_name for n, t in reader.topics.items()} == TYPES
+    assert {t.message_count for t in reader.topics.values()} == {ROUNDS}
+    assert reader.metadata["message_count"] == len(written)
+    _check_round_trip(reader, written)
+
+
+def test_round_trip_directory_with_zstd(sample_dir):
+    path, written = sample_dir
+    assert sorted(p.name for p in path.iterdir()) == ["metadata.yaml", "samples_bag_0.mcap"]
+    document = yaml.safe_load((path / "metadata.yaml").read_text())
+    _, summary, records = mcap_parts(path / "samples_bag_0.mcap")
+    assert document == {"rosbag2_bagfile_information": yaml.safe_load(
+        records[-1].metadata["serialized_metadata"])}
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    _check_round_trip(BagReader(path), written)
+    _check_round_trip(BagReader(path / "samples_bag_0.mcap"), written)
+
+
+def test_lz4_filters_and_time_window(tmp_path):
+    written = write_samples(tmp_path / "lz4.mcap", compression="lz4")
+    reader = BagReader(tmp_path / "lz4.mcap", topics=["/cmd_vel", "/clock"])
+    got = list(reader)
+    expected = [w for w in written if w[0] in ("/cmd_vel", "/clock")]
+    assert [(m.topic, m.log_time_ns) for m in got] == [(w[0], w[1]) for w in expected]
+    for message, (_, _, want) in zip(got, expected):
+        assert_same(want, message.message)
+    everything = BagReader(tmp_path / "lz4.mcap")
+    window = list(everything.messages(start_ns=written[8][1], end_ns=written[16][1]))
+    assert [(m.topic, m.log_time_ns) for m in window] == [(w[0], w[1]) for w in written[8:16]]
+
+
+def test_unknown_types_come_as_bytes_or_are_skipped(tmp_path):
+    path = tmp_path / "unknown.mcap"
+    payload = bytes([0, 1, 0, 0, 7, 0, 0, 0])
+    with BagWriter(path) as bag:
+        bag.add_topic("/custom", "ismpc_custom_msgs/msg/Thing", definition="int32 value\n")
+        bag.add_topic("/chatter", "std_msgs/msg/String")
+        bag.write("/custom", payload, T0)
+        bag.write("/chatter", String(data="hi"), T0 + 1)
+        bag.write("/custom", payload, T0 + 2)
+    reader = BagReader(path)
+    assert reader.topics["/custom"].type_hash == ""
+    assert reader.topics["/custom"].definition == "int32 value\n"
+    got = list(reader)
+    assert [m.message for m in got if m.topic == "/custom"] == [payload, payload]
+    assert got[1].message.data == "hi"
+    assert [m.topic for m in BagReader(path, skip_unknown=True)] == ["/chatter"]
+    assert all(isinstance(m.message, bytes) for m in BagReader(path, decode=False))
+
+
+def test_writer_rejects_misuse(tmp_path):
+    bag = BagWriter(tmp_path / "misuse.mcap")
+    bag.add_topic("/cmd_vel", "geometry_msgs/msg/Twist")
+    bag.add_topic("/cmd_vel", "geometry_msgs/Twist")  # same type again: no-op
+    with pytest.raises(ValueError, match="already added"):
+        bag.add_topic("/cmd_vel", "std_msgs/msg/String")
+    with pytest.raises(TypeError):
+        bag.write("/cmd_vel", String(data="x"), T0)
+    with pytest.raises(KeyError):
+        bag.write("/unregistered", b"\x00\x01\x00\x00", T0)
+    with pytest.raises(ValueError, match="non-negative"):
+        bag.write("/cmd_vel", Twist(), -1)
+    bag.write("/cmd_vel", Twist(), T0)
+    bag.close()
+    bag.close()
+    with pytest.raises(BagError):
+        bag.write("/cmd_vel", Twist(), T0)
+    assert [m.topic for m in BagReader(tmp_path / "misuse.mcap")] == ["/cmd_vel"]
+
+
+def test_recording_that_did_not_close_reads_up_to_its_last_whole_chunk(tmp_path):
+    written = write_samples(tmp_path / "full.mcap", chunk_size=2_000)
+    data = (tmp_path / "full.mcap").read_bytes()
+    for name, size in (("no_footer", len(data) - 40), ("half", len(data) // 2)):
+        path = tmp_path / f"{name}.mcap"
+        path.write_bytes(data[:size])
+        reader = BagReader(path)
+        assert reader.incomplete_files == [path]
+        got = list(reader)
+        assert 0 < len(got) == reader.message_count <= len(written)
+        assert sum(t.message_count for t in reader.topics.values()) == len(got)
+        for message, (topic, t, expected) in zip(got, written):
+            assert (message.topic, message.log_time_ns) == (topic, t)
+            assert_same(expected, message.message, topic)
+        # the record written at close precedes the summary; half a file has only the first
+        assert reader.metadata["message_count"] == (len(written) if name == "no_footer" else 0)
+    assert len(list(BagReader(tmp_path / "no_footer.mcap"))) == len(written)
+    assert BagReader(tmp_path / "full.mcap").incomplete_files == []
+
+
+def test_empty_bag(tmp_path):
+    with BagWriter(tmp_path / "empty.mcap") as bag:
+        bag.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    reader = BagReader(tmp_path / "empty.mcap")
+    assert list(reader) == [] and reader.topics["/clock"].message_count == 0
+    assert reader.metadata["message_count"] == 0
+    assert reader.metadata["starting_time"]["nanoseconds_since_epoch"] == 2**63 - 1
+
+
+# ----------------------------------------------------------------- independent readers
+
+
+def test_rosbags_reads_our_bags(sample_dir):
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import QosDurability, QosReliability
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    path, written = sample_dir
+    # AnyReader builds its types from our schemas and checks them against our RIHS01 hashes
+    with AnyReader([path]) as reader:
+        assert {c.topic: (c.msgtype, c.msgcount) for c in reader.connections} == {
+            topic: (type_name, ROUNDS) for topic, type_name in TYPES.items()}
+        got = [(c.topic, t, reader.deserialize(raw, c.msgtype)) for c, t, raw in
+               reader.messages()]
+    assert [(tp, t) for tp, t, _ in got] == [(tp, t) for tp, t, _ in written]
+    for (topic, _, message), (_, _, expected) in zip(got, written):
+        assert_same(expected, message, topic)
+    # and the stock Jazzy typestore decodes our CDR the same
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(path) as reader:
+        odom = next(c for c in reader.connections if c.topic == "/odom")
+        qos = odom.ext.offered_qos_profiles[0]
+        assert (qos.depth, qos.reliability, qos.durability) == (
+            1, QosReliability.BEST_EFFORT, QosDurability.TRANSIENT_LOCAL)
+        assert odom.digest == type_description_hash("nav_msgs/msg/Odometry")
+        decoded = [(c.topic, typestore.deserialize_cdr(raw, c.msgtype))
+                   for c, _, raw in reader.messages()]
+    for (topic, message), (_, _, expected) in zip(decoded, written):
+        assert_same(expected, message, topic)
+
+
+def test_rosbags_reads_our_bare_mcap(sample_bag):
+    """rosbags opens a lone .mcap too (then without metadata.yaml it checks no type hash)."""
+    from rosbags.highlevel import AnyReader
+
+    path, written = sample_bag
+    with AnyReader([path]) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == TYPES
+        got = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
+    assert [topic for topic, _ in got] == [topic for topic, _, _ in written]
+    for (topic, message), (_, _, expected) in zip(got, written):
+        assert_same(expected, message, topic)
+
+
+def test_mcap_ros2_support_reads_our_bags(sample_bag, sample_dir):
+    from mcap_ros2.reader import read_ros2_messages
+
+    for path, written in (sample_bag, (sample_dir[0] / "samples_bag_0.mcap", sample_dir[1])):
+        got = list(read_ros2_messages(str(path)))
+        assert [(m.channel.topic, m.log_time_ns) for m in got] == [
+            (tp, t) for tp, t, _ in written]
+        for message, (topic, _, expected) in zip(got, written):
+            assert message.schema.name == TYPES[topic]
+            assert message.publish_time_ns == message.log_time_ns - 500
+            assert_same(expected, message.ros_msg, topic)
+
+
+def test_reads_bag_written_by_rosbags(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    string_t = typestore.types["std_msgs/msg/String"]
+    header_t, time_t = typestore.types["std_msgs/msg/Header"], typestore.types[
+        "builtin_interfaces/msg/Time"]
+    wrench_t, vector_t = typestore.types["geometry_msgs/msg/WrenchStamped"], typestore.types[
+        "geometry_msgs/msg/Vector3"]
+    wrench_inner_t = typestore.types["geometry_msgs/msg/Wrench"]
+    path = tmp_path / "by_rosbags"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        chatter = writer.add_connection("/chatter", "std_msgs/msg/String", typestore=typestore)
+        wrench = writer.add_connection("/wrench", "geometry_msgs/msg/WrenchStamped",
+                                       typestore=typestore)
+        for i in range(4):
+            writer.write(chatter, T0 + 2 * i, typestore.serialize_cdr(
+                string_t(data=f"step {i}"), "std_msgs/msg/String"))
+            writer.write(wrench, T0 + 2 * i + 1, typestore.serialize_cdr(wrench_t(
+                header=header_t(stamp=time_t(sec=i, nanosec=7), frame_id="r_sole"),
+                wrench=wrench_inner_t(force=vector_t(x=1.0 * i, y=-2.0, z=300.5),
+                                      torque=vector_t(x=0.0, y=0.125, z=-i / 4))),
+                "geometry_msgs/msg/WrenchStamped"))
+    for source in (path, next(path.glob("*.mcap"))):
+        reader = BagReader(source)
+        assert {n: (t.type_name, t.message_count) for n, t in reader.topics.items()} == {
+            "/chatter": ("std_msgs/msg/String", 4),
+            "/wrench": ("geometry_msgs/msg/WrenchStamped", 4)}
+        assert reader.metadata["message_count"] == 8
+        got = list(reader)
+        assert [m.message.data for m in got if m.topic == "/chatter"] == [
+            f"step {i}" for i in range(4)]
+        wrenches = [m.message for m in got if m.topic == "/wrench"]
+        for i, message in enumerate(wrenches):
+            assert_same(WrenchStamped(
+                header=Header(stamp=Time(sec=i, nanosec=7), frame_id="r_sole"),
+                wrench=Wrench(force=Vector3(x=1.0 * i, y=-2.0, z=300.5),
+                              torque=Vector3(x=0.0, y=0.125, z=-i / 4))), message)
+        assert [m.log_time_ns for m in got] == [T0 + k for k in range(8)]
