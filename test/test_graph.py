@@ -1,0 +1,113 @@
+"""The node graph across processes on real DDS: each test in its own ROS_DOMAIN_ID."""
+
+from __future__ import annotations
+
+import itertools
+import os
+
+import numpy as np
+import pytest
+
+from ismpc_ros.controllers import run_controller
+from ismpc_ros.core.candidate_generator import CandidateFootstep
+from ismpc_ros.core.footsteps import LEFT, RIGHT
+from ismpc_ros.core.simulation import Push
+from ismpc_ros.graph import GraphRun, analyze_bag, run_graph
+from ismpc_ros.robots import load_robot
+from msg_adapters.plans import candidates_to_path
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+_DOMAINS = itertools.count(100 + (os.getpid() % 50) * 2)
+V_A_PUSH = (97.5, -136.5, 2.7, 0.1)
+
+
+def graph(tmp_path, **kwargs):
+    run = GraphRun(out_dir=tmp_path, domain_id=next(_DOMAINS), timeout_s=240.0, **kwargs)
+    result = run_graph(run)
+    config = load_robot(run.robot)
+    return result, analyze_bag(result["bag"], config.eta)
+
+
+def landings(ticks):
+    """(time, x, y, side) of every footstep the walk stood on, from per-cycle support data."""
+    out = []
+    for tick in ticks:
+        entry = (round(tick["support_ramp_s"][0], 6), *np.round(tick["support_footstep"], 6),
+                 tick["support_side"])
+        if not out or out[-1][1:] != entry[1:]:
+            out.append(entry)
+    return out
+
+
+def test_graph_reproduces_the_core_simulation_of_the_va_push_with_sta(tmp_path):
+    result, analysis = graph(tmp_path, robot="hrp4", duration_s=4.0, push=V_A_PUSH, sta=True)
+    ticks = analysis["ticks"]
+    assert len(ticks) == 400, result["counts"]
+    config = load_robot("hrp4")
+    core = run_controller("ismpc-sta", config, 4.0, push=Push(V_A_PUSH[:2], 2.7, 0.1))
+    assert not core.fell
+    by_t = {round(t["t"], 6): t for t in core.ticks}
+    for tick in ticks:
+        ref = by_t[round(tick["t"], 6)]
+        np.testing.assert_allclose(tick["com"], ref["com"], atol=1e-6)
+        assert tick["adapted_next_landing_s"] == pytest.approx(ref["adapted_next_landing_s"],
+                                                               abs=1e-6)
+        assert tick["candidate_next_landing_s"] == pytest.approx(
+            ref["candidate_next_landing_s"], abs=1e-6)
+        np.testing.assert_allclose(tick["support_footstep"], ref["support_footstep"], atol=1e-6)
+    # the step due at 3.0 s was shortened, as in the core simulation (to 2.851 s)
+    shortened = [t for t in ticks if t["t"] > 2.7 and t["adapted_next_landing_s"] < 2.9]
+    assert shortened
+    assert analysis["diagnostics"]["ismpc_ros: lip_plant_node"]["fell"] == "no"
+
+
+def test_graph_without_sta_fails_where_the_core_fails(tmp_path):
+    result, analysis = graph(tmp_path, robot="hrp4", duration_s=3.0, push=V_A_PUSH, sta=False)
+    config = load_robot("hrp4")
+    core = run_controller("ismpc", config, 3.0, push=Push(V_A_PUSH[:2], 2.7, 0.1))
+    assert core.fell and core.failure_time_s == pytest.approx(2.75)
+    ticks = analysis["ticks"]
+    by_t = {round(t["t"], 6): t for t in core.ticks}
+    before = [t for t in ticks if t["t"] < core.failure_time_s - 1e-9]
+    assert len(before) == 275
+    for tick in before:
+        ref = by_t[round(tick["t"], 6)]
+        np.testing.assert_allclose(tick["com"], ref["com"], atol=1e-6)
+        assert tick["adapted_next_landing_s"] == pytest.approx(ref["candidate_next_landing_s"])
+    gait = analysis["diagnostics"]["ismpc_ros: gait_generator_node"]
+    assert int(gait["qp_failures"]) > 0 and "infeasible" in gait["message"]
+
+
+def test_a_plan_from_an_external_publisher_is_followed(tmp_path):
+    config = load_robot("nao")
+    steps = []
+    for j in range(1, 14):
+        side = LEFT if j % 2 else RIGHT  # the right foot supports first, the left swings
+        steps.append(CandidateFootstep(0.04 * j, 0.005 * j + side * 0.05, side, 0.5 * j,
+                                       0.5 * j + config.double_support_duration_s))
+    plan = candidates_to_path(steps)
+    # STA off: the plan's timing is kept exactly (with STA, NAO's nominal walk shifts some
+    # steps by a few ms, see the README)
+    result, analysis = graph(tmp_path, robot="nao", duration_s=5.0, footstep_plan=plan,
+                             sta=False)
+    walked = landings(analysis["ticks"])[1:]  # after the initial support foot
+    assert len(walked) >= 9
+    for (t, x, y, side), expected in zip(walked, steps):
+        assert side == expected.side
+        assert (x, y) == pytest.approx((expected.x_m, expected.y_m), abs=0.01)
+        assert t == pytest.approx(expected.landing_time_s, abs=1e-6)
+    diag = analysis["diagnostics"]["ismpc_ros: footstep_plan_node"]
+    assert diag["source"] == "footstep_plan"
+
+
+def test_cmd_vel_changes_the_gait(tmp_path):
+    _, slow = graph(tmp_path / "slow", robot="nao", duration_s=6.0, cmd_vel=(0.03, 0.0))
+    _, fast = graph(tmp_path / "fast", robot="nao", duration_s=6.0, cmd_vel=(0.1, 0.0))
+
+    def late_step_length(ticks):
+        xs = [x for t, x, _, _ in landings(ticks) if t > 3.0]
+        return float(np.mean(np.diff(xs)))
+
+    assert late_step_length(slow["ticks"]) == pytest.approx(0.015, abs=0.005)
+    assert late_step_length(fast["ticks"]) == pytest.approx(0.05, abs=0.005)
