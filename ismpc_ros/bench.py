@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .core.config import RobotConfig
+from .core.dcm_sta import bench_dcm
 from .core.qp_backends import installed_backends
 from .core.simulation import ClosedLoop, Push
 from .core.sta import StepTimingAdapter
@@ -99,6 +100,7 @@ def run_bench(ticks: int = MIN_TICKS, robots: tuple[str, ...] = ("hrp4", "nao"),
             "rows": rows,
         }
         report.setdefault("sta", {})[robot] = bench_sta(config, ticks)
+        report.setdefault("dcm", {})[robot] = bench_dcm(config, ticks)
     return report
 
 
@@ -132,6 +134,12 @@ def format_report(report: dict[str, Any]) -> str:
             f"{entry['solve']['p99_us']:.1f} us; set-up + solve med "
             f"{entry['setup_and_solve']['median_us']:.1f} us, p99 "
             f"{entry['setup_and_solve']['p99_us']:.1f} us")
+    for robot, entry in report.get("dcm", {}).items():
+        lines.append(
+            f"DCM step timing QP per solve, {robot} ({entry['num_qps']} QPs over "
+            f"{entry['num_ticks']} ticks): " + ", ".join(
+                f"{part} med {entry[part + '_median_us']:.1f} us, "
+                f"p99 {entry[part + '_p99_us']:.1f} us" for part in ("build", "solve", "total")))
     return "\n".join(lines)
 
 

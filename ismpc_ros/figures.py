@@ -133,4 +133,39 @@ def draw_all(out_dir: str | Path) -> list[Path]:
     """Draw every figure into out_dir."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [figure_4(out), figure_6(out)]
+    return [figure_4(out), figure_6(out), figure_7(out)]
+
+
+def figure_7(out: Path) -> Path:
+    """Sect. V-B: the lateral push (0, 226.2) N at 3.2 s, IS-MPC + STA (d_z = 0.01 m) vs DCM."""
+    from .controllers import run_controller, with_footprint
+
+    config = with_footprint(load_robot("hrp4"), 0.01)
+    push = Push((0.0, 226.2), 3.2, 0.1)
+    runs = [("IS-MPC + STA (d_z = 0.01 m)", run_controller("ismpc-sta", config, 8.0, push=push)),
+            ("DCM step timing [10]", run_controller("dcm-sta", config, 8.0, push=push))]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), constrained_layout=True)
+    for ax, (name, result) in zip(axes, runs):
+        ticks = result.ticks
+        ax.plot([t["com"][0] for t in ticks], [t["com"][1] for t in ticks], color="black",
+                lw=1.2, label="CoM")
+        ax.plot([t["zmp"][0] for t in ticks], [t["zmp"][1] for t in ticks], color="tab:green",
+                lw=0.8, label="ZMP")
+        steps = {}
+        for t in ticks:
+            steps[tuple(round(v, 5) for v in t["support_footstep"])] = t["support_side"]
+        for (x, y), side in steps.items():
+            ax.plot(x, y, "s", color="tab:blue" if side > 0 else "tab:red", ms=5)
+        during = [t for t in ticks if push.start_s <= t["t"] < push.end_s]
+        ax.plot([t["com"][0] for t in during], [t["com"][1] for t in during], color="magenta",
+                lw=3, label="push (0, 226.2) N")
+        status = (f"FELL at {result.failure_time_s:.2f} s ({result.failure_reason})"
+                  if result.fell else "no failure in 8 s")
+        ax.set_title(f"{name}: {status}", fontsize=9)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.legend(fontsize=8, loc="upper left")
+    path = out / "fig7_lateral_push_vs_dcm.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -423,10 +423,12 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"  STA {a['from_s']:.2f}-{a['until_s']:.2f} s: next landing "
                      f"{a['candidate_s']:.3f} -> {a['adapted_s']:.3f} s "
                      f"({a['adapted_s'] - a['candidate_s']:+.3f} s)")
-    lat = summary["latency_ms"]
-    if lat:
-        lines.append(f"  state -> reference latency across processes: median {lat['median']:.2f}"
-                     f" ms, p99 {lat['p99']:.2f} ms over {lat['cycles']} cycles")
+    plant = summary["nodes"].get("lip_plant_node", {})
+    if "latency_cycle_ms_median" in plant:
+        lines.append(f"  state -> reference latency across processes (at the plant): median "
+                     f"{plant['latency_cycle_ms_median']} ms, p99 {plant['latency_cycle_ms_p99']} "
+                     f"ms, max {plant['latency_cycle_ms_max']} ms over {plant['latency_cycles']} "
+                     f"cycles, {plant['latency_deadline_misses']} longer than the period")
     for name, values in sorted(summary["nodes"].items()):
         if "cycle_ms_median" in values:
             lines.append(f"  {name}: cycle {values['cycle_ms_median']} ms median, "

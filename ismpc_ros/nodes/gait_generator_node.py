@@ -44,7 +44,7 @@ class GaitGeneratorNode(Node):
     def __init__(self) -> None:
         super().__init__("gait_generator_node")
         self.config = declare_robot_config(self)
-        self.declare_parameter("markers_every", 1)
+        self.declare_parameter("markers_every", 10)  # cycles between RViz updates
         self.markers_every = max(1, int(self.get_parameter("markers_every").value))
         start = GaitSchedule.standing_start(self.config, first_support_side=RIGHT)
         self.gait = GaitGenerator(self.config, standing_feet(start), RIGHT)

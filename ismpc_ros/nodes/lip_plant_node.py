@@ -53,6 +53,9 @@ class LipPlantNode(Node):
         self._wrench_times: list[int] = []
         self._wrench_forces: list[np.ndarray] = []
         self.timer = CycleTimer(self.config.sampling_time_s)
+        #: wall time from publishing the state of t_k to receiving the reference of t_k: the
+        #: controller's end-to-end latency across processes (a miss: longer than delta)
+        self.round_trip = CycleTimer(self.config.sampling_time_s)
         self.pub_clock = self.create_publisher(Clock, "/clock", CYCLE_QOS)
         self.pub_state = self.create_publisher(Odometry, "com_state", CYCLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -94,6 +97,8 @@ class LipPlantNode(Node):
         stamp = time_to_ns(msg.header.stamp)
         if stamp != self.t_ns or self.finished:
             return  # a duplicate or a stale cycle
+        if self.started or stamp == 0:
+            self.round_trip.stop()
         self.started = True
         self.timer.start()
         try:
@@ -134,6 +139,7 @@ class LipPlantNode(Node):
         clock = Clock()
         clock.clock = ns_to_time(self.t_ns)
         self.pub_clock.publish(clock)
+        self.round_trip.start()
         self.pub_state.publish(com_state_to_odometry(self.state[:, 0], self.state[:, 1],
                                                      self.config.com_height_m,
                                                      self.t_ns * 1e-9))
@@ -141,6 +147,7 @@ class LipPlantNode(Node):
     def publish_diagnostics(self) -> None:
         """Cycle statistics and whether the plant has fallen."""
         values = dict(self.timer.summary())
+        values.update({f"latency_{k}": v for k, v in self.round_trip.summary().items()})
         values["fell"] = self.fell or "no"
         self.pub_diag.publish(diagnostics("lip_plant_node", self.t_ns * 1e-9, self.fell is None,
                                           "walking" if self.fell is None else self.fell,
