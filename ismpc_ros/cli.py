@@ -68,6 +68,12 @@ def _parser() -> argparse.ArgumentParser:
     dm.add_argument("--duration", type=float, default=8.0, metavar="S")
     dm.add_argument("--out", default="out/demo", metavar="DIR")
 
+    rp = sub.add_parser("replay", help="replay a bag into the node graph, validate each cycle")
+    rp.add_argument("bag", help="an MCAP bag in rosbag2's layout (file or bag directory)")
+    rp.add_argument("--robot", default="nao")
+    rp.add_argument("--report", metavar="OUT.json", help="write the validation report")
+    rp.add_argument("--out", default="out/replay", metavar="DIR")
+
     rep = sub.add_parser("reproduce", help="sweep a section of the paper, table beside its own")
     rep.add_argument("--section", default="V-A", help="V-A (default) or V-B")
     rep.add_argument("--push-time", type=float, metavar="T0",
@@ -210,6 +216,13 @@ def main(argv: list[str] | None = None) -> int:
             return _simulate(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "replay":
+            from .replay import main as replay_main
+
+            load_robot(args.robot)
+            if not Path(args.bag).exists():
+                raise ConfigError("bag", args.bag, "no such file or directory")
+            return replay_main(args.bag, args.robot, args.report, args.out)
         if args.command == "demo":
             return _demo(args)
         if args.command == "reproduce":

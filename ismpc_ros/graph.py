@@ -209,12 +209,11 @@ class Recorder:
 def run_graph(run: GraphRun) -> dict[str, Any]:
     """Start the graph, record it, stop it; returns paths, counts and latencies."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     from msg_adapters.state import force_to_wrench, velocity_to_twist
 
     from .bag import BagWriter
-    from .nodes.common import LATCHED_QOS
+    from .nodes.common import LATCHED_QOS, make_executor
 
     domain_id = run.domain_id if run.domain_id is not None else random.randint(1, 200)
     out = Path(run.out_dir)
@@ -229,12 +228,13 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
     procs: dict[str, subprocess.Popen] = {}
     try:
         node = rclpy.create_node("ismpc_demo_recorder", context=context)
-        executor = SingleThreadedExecutor(context=context)
+        executor = make_executor(context)
         executor.add_node(node)
         from geometry_msgs.msg import Twist, WrenchStamped
         from nav_msgs.msg import Path as PathMsg
 
-        with BagWriter(bag_path) as writer:
+        custom = {"ismpc_ros.robot": run.robot, "ismpc_ros.sta_enabled": str(run.sta).lower()}
+        with BagWriter(bag_path, custom_data=custom) as writer:
             recorder = Recorder(node, writer)
             pub_wrench = node.create_publisher(WrenchStamped, "/external_wrench", LATCHED_QOS)
             pub_plan = node.create_publisher(PathMsg, "/footstep_plan", LATCHED_QOS)

@@ -130,6 +130,16 @@ class CycleInputs:
         return len(old)
 
 
+def make_executor(context=None):
+    """The events executor of rclpy (cheaper per message) when available."""
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    except ImportError:  # pragma: no cover - older rclpy
+        return SingleThreadedExecutor(context=context)
+
+
 def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """rclpy boilerplate: init, spin one node, shut down cleanly; returns the exit code."""
     rclpy.init(args=args if args is not None else sys.argv)
@@ -137,7 +147,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = node_factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)

@@ -22,7 +22,7 @@ from ismpc_ros.core.footsteps import RIGHT
 from ismpc_ros.core.gait import GaitSchedule
 from msg_adapters.outputs import diagnostics, first_chosen_footstep
 from msg_adapters.plans import path_to_candidates, path_to_plan, plan_to_path
-from msg_adapters.stamps import time_to_ns
+from msg_adapters.stamps import seconds_to_time, time_to_ns
 from msg_adapters.state import twist_to_velocity
 
 from .common import CYCLE_QOS, LATCHED_QOS, CycleInputs, CycleTimer, declare_robot_config, run
@@ -43,6 +43,7 @@ class FootstepPlanNode(Node):
         self.external_plan = False
         self.last_cycle_ns: int | None = None
         self.last_output: Path | None = None
+        self._plan_converted = None
         # cycle k needs com_state(k) and, after the first, footsteps(k-1) and adapted(k-1)
         self.inputs = CycleInputs(("state", "footsteps", "adapted"))
         self.timer = CycleTimer(self.config.sampling_time_s)
@@ -138,7 +139,11 @@ class FootstepPlanNode(Node):
                 target = (upcoming.x_m, upcoming.y_m)
             self.schedule.land(*target)
         plan = self.schedule.window(t)
-        self.last_output = plan_to_path(plan, t)
+        if plan is not self._plan_converted or self.last_output is None:
+            self.last_output = plan_to_path(plan, t)  # a new window: convert it once
+            self._plan_converted = plan
+        else:
+            self.last_output.header.stamp = seconds_to_time(t)
         self.pub_plan.publish(self.last_output)
         self.last_cycle_ns = stamp_ns
         self.timer.stop()

@@ -125,7 +125,9 @@ class StaNode(Node):
         self.statuses[decision.status] = self.statuses.get(decision.status, 0) + 1
         if decision.landing_time_s is not None:
             plan = plan.retimed(decision.landing_time_s, in_ds)
-        self.last_output = plan_to_path(plan, t)
+            self.last_output = plan_to_path(plan, t)
+        else:
+            self.last_output = got["plan"]  # the candidates, unchanged (no conversion)
         self.pub_adapted.publish(self.last_output)
         report = decision.report
         if "xu_min" in report:
