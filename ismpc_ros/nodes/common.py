@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -160,3 +161,44 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+class TimedPlanDecoder:
+    """Timed plans received serialized; decoded only when they differ from the last one.
+
+    Between two landings the timed plan of consecutive cycles differs only by its header stamp,
+    so the serialized bytes after the stamp are compared (in C) and the decoded FootstepPlan is
+    reused: no deserialization, no conversion, and the same plan object for the controller's
+    per-plan caches.
+    """
+
+    #: CDR: 4-byte encapsulation header, then header.stamp (int32 sec, uint32 nanosec)
+    _STAMP = struct.Struct("<iI")
+
+    def __init__(self) -> None:
+        self._key: bytes | None = None
+        self._plan = None
+
+    @classmethod
+    def stamp_ns(cls, data: bytes) -> int:
+        """header.stamp of a serialized stamped message [ns] (little-endian CDR)."""
+        sec, nanosec = cls._STAMP.unpack_from(data, 4)
+        return sec * 1_000_000_000 + nanosec
+
+    def decode(self, data: bytes):
+        """The FootstepPlan of a serialized timed plan (the cached one when unchanged).
+
+        Raises:
+            PlanError: the plan is malformed.
+
+        """
+        key = data[12:]
+        if key != self._key:
+            from nav_msgs.msg import Path
+            from rclpy.serialization import deserialize_message
+
+            from msg_adapters.plans import path_to_plan
+
+            self._plan = path_to_plan(deserialize_message(data, Path))
+            self._key = key
+        return self._plan

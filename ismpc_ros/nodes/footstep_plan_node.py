@@ -21,11 +21,19 @@ from ismpc_ros.core.errors import IsmpcError
 from ismpc_ros.core.footsteps import RIGHT
 from ismpc_ros.core.gait import GaitSchedule
 from msg_adapters.outputs import diagnostics, first_chosen_footstep
-from msg_adapters.plans import path_to_candidates, path_to_plan, plan_to_path
+from msg_adapters.plans import path_to_candidates, plan_to_path
 from msg_adapters.stamps import seconds_to_time, time_to_ns
 from msg_adapters.state import twist_to_velocity
 
-from .common import CYCLE_QOS, LATCHED_QOS, CycleInputs, CycleTimer, declare_robot_config, run
+from .common import (
+    CYCLE_QOS,
+    LATCHED_QOS,
+    CycleInputs,
+    CycleTimer,
+    TimedPlanDecoder,
+    declare_robot_config,
+    run,
+)
 
 
 class FootstepPlanNode(Node):
@@ -51,7 +59,8 @@ class FootstepPlanNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(Odometry, "com_state", self.on_state, CYCLE_QOS)
         self.create_subscription(Path, "footsteps", self.on_footsteps, CYCLE_QOS)
-        self.create_subscription(Path, "adapted_timing", self.on_adapted, CYCLE_QOS)
+        self.create_subscription(Path, "adapted_timing", self.on_adapted, CYCLE_QOS, raw=True)
+        self.decoder = TimedPlanDecoder()
         self.create_subscription(Path, "footstep_plan", self.on_footstep_plan, LATCHED_QOS)
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, 10)
         self.plan_errors = 0
@@ -97,9 +106,9 @@ class FootstepPlanNode(Node):
         self.inputs.offer("footsteps", time_to_ns(msg.header.stamp) + self.delta_ns, msg)
         self.process()
 
-    def on_adapted(self, msg: Path) -> None:
-        """STA's timing of cycle k-1, applied before cycle k."""
-        self.inputs.offer("adapted", time_to_ns(msg.header.stamp) + self.delta_ns, msg)
+    def on_adapted(self, msg: bytes) -> None:
+        """STA's timing of cycle k-1, applied before cycle k (serialized)."""
+        self.inputs.offer("adapted", TimedPlanDecoder.stamp_ns(msg) + self.delta_ns, msg)
         self.process()
 
     def process(self) -> None:
@@ -123,7 +132,7 @@ class FootstepPlanNode(Node):
         adapted = got.get("adapted")
         if adapted is not None:
             try:
-                wanted = path_to_plan(adapted).next_landing_time_s
+                wanted = self.decoder.decode(adapted).next_landing_time_s
                 previous_t = (stamp_ns - self.delta_ns) * 1e-9
                 current = self.schedule.window(previous_t)
                 if abs(wanted - current.next_landing_time_s) > 1e-9:

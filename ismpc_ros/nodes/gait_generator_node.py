@@ -30,12 +30,19 @@ from msg_adapters.outputs import (
     gait_markers,
     polygon_to_region,
 )
-from msg_adapters.plans import WORLD_FRAME, _pose, path_to_plan
+from msg_adapters.plans import WORLD_FRAME, _pose
 from msg_adapters.references import ReferenceSample, reference_to_msg
 from msg_adapters.stamps import seconds_to_ns, seconds_to_time, time_to_ns
 from msg_adapters.state import odometry_to_com_state
 
-from .common import CYCLE_QOS, CycleInputs, CycleTimer, declare_robot_config, run
+from .common import (
+    CYCLE_QOS,
+    CycleInputs,
+    CycleTimer,
+    TimedPlanDecoder,
+    declare_robot_config,
+    run,
+)
 
 
 class GaitGeneratorNode(Node):
@@ -63,14 +70,15 @@ class GaitGeneratorNode(Node):
         self.pub_zmp_plan = self.create_publisher(Path, "planned_zmp", 10)
         self.pub_markers = self.create_publisher(MarkerArray, "markers", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Path, "adapted_timing", self.on_plan, CYCLE_QOS)
+        self.create_subscription(Path, "adapted_timing", self.on_plan, CYCLE_QOS, raw=True)
+        self.decoder = TimedPlanDecoder()
         self.create_subscription(Odometry, "com_state", self.on_state, CYCLE_QOS)
         self.create_subscription(PolygonStamped, "feasibility_region", self.on_region,
                                  CYCLE_QOS)
 
-    def on_plan(self, msg: Path) -> None:
-        """Timing of cycle t_k."""
-        stamp = time_to_ns(msg.header.stamp)
+    def on_plan(self, msg: bytes) -> None:
+        """Timing of cycle t_k (serialized: decoded only when it changed)."""
+        stamp = TimedPlanDecoder.stamp_ns(msg)
         if stamp == self.last_cycle_ns and self.last_outputs:
             for pub, out in zip((self.pub_reference, self.pub_footsteps), self.last_outputs):
                 if out is not None:
@@ -103,7 +111,7 @@ class GaitGeneratorNode(Node):
         t = stamp_ns * 1e-9
         self.last_cycle_ns = stamp_ns
         try:
-            plan = path_to_plan(got["plan"])
+            plan = self.decoder.decode(got["plan"])
             _, com, com_velocity = odometry_to_com_state(got["state"])
         except IsmpcError as exc:
             self.get_logger().error(f"cycle {t:.3f} s: unusable input ({exc}); ZMP held")

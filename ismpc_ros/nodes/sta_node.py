@@ -20,12 +20,19 @@ from ismpc_ros.core.errors import IsmpcError
 from ismpc_ros.core.simulation import TimingContext
 from ismpc_ros.core.sta import StepTimingAdapter
 from msg_adapters.outputs import diagnostics, first_chosen_footstep, region_to_polygon
-from msg_adapters.plans import SOLE_FRAMES, path_to_plan, plan_to_path
+from msg_adapters.plans import SOLE_FRAMES, plan_to_path
 from msg_adapters.references import msg_to_reference
 from msg_adapters.stamps import time_to_ns
 from msg_adapters.state import odometry_to_com_state
 
-from .common import CYCLE_QOS, CycleInputs, CycleTimer, declare_robot_config, run
+from .common import (
+    CYCLE_QOS,
+    CycleInputs,
+    CycleTimer,
+    TimedPlanDecoder,
+    declare_robot_config,
+    run,
+)
 
 
 class StaNode(Node):
@@ -48,15 +55,16 @@ class StaNode(Node):
         self.pub_adapted = self.create_publisher(Path, "adapted_timing", CYCLE_QOS)
         self.pub_region = self.create_publisher(PolygonStamped, "feasibility_region", CYCLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Path, "candidate_timing", self.on_plan, CYCLE_QOS)
+        self.create_subscription(Path, "candidate_timing", self.on_plan, CYCLE_QOS, raw=True)
+        self.decoder = TimedPlanDecoder()
         self.create_subscription(Odometry, "com_state", self.on_state, CYCLE_QOS)
         self.create_subscription(MultiDOFJointTrajectory, "reference", self.on_reference,
                                  CYCLE_QOS)
         self.create_subscription(Path, "footsteps", self.on_footsteps, CYCLE_QOS)
 
-    def on_plan(self, msg: Path) -> None:
-        """Timing of cycle t_k."""
-        stamp = time_to_ns(msg.header.stamp)
+    def on_plan(self, msg: bytes) -> None:
+        """Timing of cycle t_k (serialized: decoded only when it changed)."""
+        stamp = TimedPlanDecoder.stamp_ns(msg)
         if stamp == self.last_cycle_ns and self.last_output is not None:
             self.pub_adapted.publish(self.last_output)  # resent upstream: ours was lost
             return
@@ -94,7 +102,7 @@ class StaNode(Node):
         t = stamp_ns * 1e-9
         self.last_cycle_ns = stamp_ns
         try:
-            plan = path_to_plan(got["plan"])
+            plan = self.decoder.decode(got["plan"])
         except IsmpcError as exc:
             self.get_logger().error(f"cycle {t:.3f} s: unusable candidate_timing ({exc})")
             self.timer.stop()
