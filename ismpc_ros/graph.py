@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from msg_adapters.stamps import serialized_stamp_ns
+
 from .robots import params_directory
 
 NODES = ("footstep_plan_node", "sta_node", "gait_generator_node", "lip_plant_node")
@@ -180,11 +182,7 @@ class Recorder:
             self.writer.write(topic, data, now)
             self.counts[topic] = self.counts.get(topic, 0) + 1
             if topic in self.receive_ns:
-                from rclpy.serialization import deserialize_message
-
-                msg = deserialize_message(data, cls)
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-                self.receive_ns[topic].setdefault(stamp, now)
+                self.receive_ns[topic].setdefault(serialized_stamp_ns(data), now)
 
         self.subscriptions[topic] = self.node.create_subscription(cls, topic, on_message, qos,
                                                                   raw=True)

@@ -29,7 +29,7 @@ import numpy as np
 
 from .core.footsteps import FootstepPlan
 from .graph import GraphRun, start_nodes, stop_graph
-from .nodes.common import make_executor
+from .nodes.common import TimedPlanDecoder, make_executor
 from .robots import load_robot
 
 CONTROLLERS = ("footstep_plan_node", "sta_node", "gait_generator_node")
@@ -88,9 +88,8 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
     """Replay into the graph; returns what the graph answered, cycle by cycle."""
     import rclpy
     from nav_msgs.msg import Path as PathMsg
+    from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
-
-    from msg_adapters.stamps import time_to_ns
 
     from .bag import BagWriter, message_class
     from .nodes.common import CYCLE_QOS, LATCHED_QOS
@@ -122,20 +121,22 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
         executor = make_executor(context)
         executor.add_node(node)
         with BagWriter(bag_out) as writer:
+            types = {"/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+                     "/feasibility_region": "geometry_msgs/msg/PolygonStamped"}
             for topic in OUTPUTS:
-                type_name = {"/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
-                             "/feasibility_region": "geometry_msgs/msg/PolygonStamped"}.get(
-                                 topic, "nav_msgs/msg/Path")
-                cls = message_class(type_name)
+                type_name = types.get(topic, "nav_msgs/msg/Path")
+                writer.add_topic(topic, type_name)
 
-                def on_output(msg, topic=topic):
-                    stamp = time_to_ns(msg.header.stamp)
-                    answers[topic].setdefault(stamp, []).append(msg)
-                    writer.write(topic, msg, time.time_ns())
+                # outputs arrive serialized: stored and written as they are, decoded later
+                def on_output(data: bytes, topic=topic):
+                    stamp = TimedPlanDecoder.stamp_ns(data)
+                    answers[topic].setdefault(stamp, []).append(data)
+                    writer.write(topic, data, time.time_ns())
                     if topic == "/reference" and stamp in published_at and stamp not in compute_s:
                         compute_s[stamp] = time.perf_counter() - published_at[stamp]
 
-                node.create_subscription(cls, topic, on_output, CYCLE_QOS)
+                node.create_subscription(message_class(type_name), topic, on_output, CYCLE_QOS,
+                                         raw=True)
             pub_clock = node.create_publisher(Clock, "/clock", CYCLE_QOS)
             from geometry_msgs.msg import Twist
             from nav_msgs.msg import Odometry
@@ -156,6 +157,8 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
                 executor.spin_once(timeout_sec=0.05)
             cmd_vels = list(inputs["cmd_vels"])
             stamps = list(states)
+            writer.add_topic("/com_state", "nav_msgs/msg/Odometry")
+            state_bytes = {k: serialize_message(v) for k, v in states.items()}
             replay_started = time.perf_counter()
             for index, stamp in enumerate(stamps):
                 while cmd_vels and cmd_vels[0][0] <= index:
@@ -165,10 +168,9 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
                 clock = Clock()
                 clock.clock = states[stamp].header.stamp
                 pub_clock.publish(clock)
-                writer.write("/clock", clock, time.time_ns())
                 published_at[stamp] = time.perf_counter()
-                pub_state.publish(states[stamp])
-                writer.write("/com_state", states[stamp], time.time_ns())
+                pub_state.publish(state_bytes[stamp])
+                writer.write("/com_state", state_bytes[stamp], time.time_ns())
                 wait_until = time.monotonic() + cycle_timeout_s
                 resend = time.monotonic() + 1.0
                 while stamp not in answers["/reference"] and time.monotonic() < wait_until:
@@ -178,10 +180,10 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
                         resend = time.monotonic() + 1.0
                 if progress and (index % 20 == 0 or index == len(stamps) - 1):
                     _progress(index + 1, len(stamps), started)
-            end = time.monotonic() + 0.3
+            replay_wall = time.perf_counter() - replay_started  # the last cycle answered
+            end = time.monotonic() + 0.3  # let the last non-reference outputs in
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.02)
-            replay_wall = time.perf_counter() - replay_started
         node.destroy_node()
     finally:
         if procs:
@@ -196,11 +198,20 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
 
 def validate(result: dict[str, Any], tolerances: Tolerances = Tolerances()) -> dict[str, Any]:
     """Check every cycle; the report lists the violations with their evidence."""
+    from rclpy.serialization import deserialize_message
+
     from msg_adapters.plans import path_to_plan
     from msg_adapters.references import msg_to_reference
 
+    from .bag import message_class
+
     config = result["config"]
-    answers, stamps = result["answers"], result["stamps"]
+    stamps = result["stamps"]
+    types = {"/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+             "/feasibility_region": "geometry_msgs/msg/PolygonStamped"}
+    answers = {topic: {stamp: [deserialize_message(d, message_class(types.get(
+        topic, "nav_msgs/msg/Path"))) for d in datas] for stamp, datas in by_stamp.items()}
+        for topic, by_stamp in result["answers"].items()}
     recorded = result["inputs"]["recorded"]
     period = config.sampling_time_s
     violations: list[dict[str, Any]] = []

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+
 from builtin_interfaces.msg import Time
 
 
@@ -29,3 +31,16 @@ def time_to_ns(stamp: Time) -> int:
 def time_to_seconds(stamp: Time) -> float:
     """builtin_interfaces/Time to seconds."""
     return time_to_ns(stamp) * 1e-9
+
+
+_CDR_STAMP = struct.Struct("<iI")
+
+
+def serialized_stamp_ns(data: bytes) -> int:
+    """header.stamp [ns] of a serialized message that starts with a std_msgs/Header.
+
+    Little-endian CDR: a 4-byte encapsulation header, then stamp.sec (int32) and
+    stamp.nanosec (uint32).
+    """
+    sec, nanosec = _CDR_STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec

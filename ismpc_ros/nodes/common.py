@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import struct
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -17,6 +16,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ismpc_ros.core.config import PARAM_SPECS, RobotConfig, config_from_mapping
 from ismpc_ros.core.errors import ConfigError
+from msg_adapters.stamps import serialized_stamp_ns
 
 #: the QoS of every per-cycle topic: nothing may be lost, a burst of cycles is buffered
 CYCLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
@@ -172,18 +172,11 @@ class TimedPlanDecoder:
     per-plan caches.
     """
 
-    #: CDR: 4-byte encapsulation header, then header.stamp (int32 sec, uint32 nanosec)
-    _STAMP = struct.Struct("<iI")
-
     def __init__(self) -> None:
         self._key: bytes | None = None
         self._plan = None
 
-    @classmethod
-    def stamp_ns(cls, data: bytes) -> int:
-        """header.stamp of a serialized stamped message [ns] (little-endian CDR)."""
-        sec, nanosec = cls._STAMP.unpack_from(data, 4)
-        return sec * 1_000_000_000 + nanosec
+    stamp_ns = staticmethod(serialized_stamp_ns)
 
     def decode(self, data: bytes):
         """The FootstepPlan of a serialized timed plan (the cached one when unchanged).
