@@ -33,8 +33,8 @@ from .nodes.common import TimedPlanDecoder, make_executor
 from .robots import load_robot
 
 CONTROLLERS = ("footstep_plan_node", "sta_node", "gait_generator_node")
-OUTPUTS = ("/candidate_timing", "/adapted_timing", "/reference", "/footsteps",
-           "/feasibility_region")
+#: the outputs replayed and checked (the per-cycle chain: plan node -> STA -> gait generator)
+OUTPUTS = ("/adapted_timing", "/reference", "/footsteps")
 
 
 @dataclass(frozen=True)
@@ -121,8 +121,7 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
         executor = make_executor(context)
         executor.add_node(node)
         with BagWriter(bag_out) as writer:
-            types = {"/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
-                     "/feasibility_region": "geometry_msgs/msg/PolygonStamped"}
+            types = {"/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory"}
             for topic in OUTPUTS:
                 type_name = types.get(topic, "nav_msgs/msg/Path")
                 writer.add_topic(topic, type_name)
@@ -207,8 +206,7 @@ def validate(result: dict[str, Any], tolerances: Tolerances = Tolerances()) -> d
 
     config = result["config"]
     stamps = result["stamps"]
-    types = {"/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
-             "/feasibility_region": "geometry_msgs/msg/PolygonStamped"}
+    types = {"/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory"}
     answers = {topic: {stamp: [deserialize_message(d, message_class(types.get(
         topic, "nav_msgs/msg/Path"))) for d in datas] for stamp, datas in by_stamp.items()}
         for topic, by_stamp in result["answers"].items()}
