@@ -58,3 +58,28 @@ def test_the_reference_bags_of_rosbag2_are_read_and_rejected_clearly(tmp_path):
     assert inputs["states"] == {}
     with pytest.raises(ValueError, match="no com_state"):
         replay_bag(bag, "nao", tmp_path, progress=False, domain_id=next(_DOMAINS))
+
+
+def test_a_bag_written_by_rosbags_own_writer_is_replayed(tmp_path):
+    """The measured states of a log, copied (same CDR) into a bag that rosbags writes."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from ismpc_ros.bag import BagReader
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    path = tmp_path / "by_rosbags"
+    with BagReader(LOGS / "nao_nominal.mcap", decode=False) as reader, Writer(
+            path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        states = writer.add_connection("/com_state", "nav_msgs/msg/Odometry",
+                                       typestore=typestore)
+        clock = writer.add_connection("/clock", "rosgraph_msgs/msg/Clock", typestore=typestore)
+        connections = {"/com_state": states, "/clock": clock}
+        for topic, _type, log_ns, data in reader.messages(topics=list(connections)):
+            writer.write(connections[topic], log_ns, bytes(data))
+    result = replay_bag(path, "nao", tmp_path / "out", progress=False,
+                        domain_id=next(_DOMAINS))
+    report = validate(result)
+    assert report["cycles"] == 120
+    assert report["violations"] == []
+    assert report["compared_with_recorded"] == {}  # rosbags' bag holds inputs only
