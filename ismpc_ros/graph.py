@@ -45,6 +45,12 @@ class GraphRun:
     extra_parameters: dict[str, Any] = field(default_factory=dict)
 
 
+def default_domain_id() -> int:
+    """ROS_DOMAIN_ID from the environment when set, else a random one (isolated runs)."""
+    value = os.environ.get("ROS_DOMAIN_ID", "")
+    return int(value) if value.isdigit() else random.randint(1, 200)
+
+
 def executable_command(name: str) -> list[str]:
     """How ``ros2 run ismpc_ros <name>`` starts a node: the installed executable if any."""
     try:
@@ -213,7 +219,7 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
     from .bag import BagWriter
     from .nodes.common import LATCHED_QOS, make_executor
 
-    domain_id = run.domain_id if run.domain_id is not None else random.randint(1, 200)
+    domain_id = run.domain_id if run.domain_id is not None else default_domain_id()
     out = Path(run.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     bag_path = out / "demo.mcap"

@@ -18,7 +18,6 @@ violation makes the exit code 1; the report names the cycle, the check and the v
 from __future__ import annotations
 
 import os
-import random
 import sys
 import time
 from dataclasses import dataclass
@@ -28,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .core.footsteps import FootstepPlan
-from .graph import GraphRun, start_nodes, stop_graph
+from .graph import GraphRun, default_domain_id, start_nodes, stop_graph
 from .nodes.common import TimedPlanDecoder, make_executor
 from .robots import load_robot
 
@@ -104,7 +103,7 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
     bag_out = out / "replay.mcap"
     if bag_out.exists():
         bag_out.unlink()
-    domain = domain_id if domain_id is not None else random.randint(1, 200)
+    domain = domain_id if domain_id is not None else default_domain_id()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)

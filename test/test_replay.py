@@ -83,3 +83,25 @@ def test_a_bag_written_by_rosbags_own_writer_is_replayed(tmp_path):
     assert report["cycles"] == 120
     assert report["violations"] == []
     assert report["compared_with_recorded"] == {}  # rosbags' bag holds inputs only
+
+
+def test_the_command_exits_non_zero_and_the_report_names_cycle_check_values(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    repo = Path(__file__).resolve().parent.parent
+    env["PYTHONPATH"] = str(repo) + os.pathsep + env.get("PYTHONPATH", "")
+    env["ROS_DOMAIN_ID"] = str(next(_DOMAINS))
+    report = tmp_path / "report.json"
+    done = subprocess.run([sys.executable, "-m", "ismpc_ros", "replay",
+                           str(LOGS / "nao_push_no_sta.mcap"), "--robot", "nao", "--report",
+                           str(report), "--out", str(tmp_path / "out")], env=env, cwd=repo,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "violations" in done.stdout and "t = 2.800 s: no IS-MPC solution" in done.stdout
+    content = json.loads(report.read_text())
+    first = content["violations"][0]
+    assert set(first) >= {"cycle_s", "check"} and first["cycle_s"] == 2.8
+    assert content["speed_x_real_time"] > 0 and content["compute_ms"]["p99"] > 0
