@@ -32,7 +32,7 @@ from .config import RobotConfig
 from .errors import ConfigError
 from .footsteps import LEFT, RIGHT, side_name
 from .lip import LipModel, divergent_component
-from .simulation import Push, SimulationResult, plant_step
+from .simulation import Push, SimulationResult, check_duration, plant_step, run_until_failure
 
 #: variables of the QP, in order
 VARIABLES = ("u_x", "u_y", "tau", "b_x", "b_y")
@@ -710,21 +710,12 @@ def simulate_dcm(
     dcm_config: DcmStaConfig | None = None,
 ) -> SimulationResult:
     """Walk with the DCM method for duration_s [s]; stop at the first failure."""
-    if not (math.isfinite(duration_s) and duration_s > 0.0):
-        raise ConfigError("duration", duration_s, "must be a positive number of seconds")
+    check_duration(duration_s)
     loop = DcmClosedLoop(config, velocity_mps, first_support_side, dcm_config)
     run_settings: dict[str, Any] = {"controller": "dcm_sta", "dcm_sta": loop.params.as_dict()}
     run_settings.update(settings or {})
     result = SimulationResult(config=config, ticks=[], settings=run_settings)
-    for _ in range(int(round(duration_s / config.sampling_time_s))):
-        record = loop.step(push)
-        result.ticks.append(record)
-        if "fell" in record:
-            result.fell = True
-            result.failure_reason = record["fell"]
-            result.failure_time_s = record["t"]
-            break
-    return result
+    return run_until_failure(loop, push, duration_s, result)
 
 
 def bench_dcm(config: RobotConfig, num_ticks: int = 1000) -> dict[str, Any]:

@@ -301,12 +301,25 @@ def simulate(
     first_support_side: int = RIGHT,
 ) -> SimulationResult:
     """Walk for duration_s [s]; stop at the first failure."""
-    if not (math.isfinite(duration_s) and duration_s > 0.0):
-        raise ConfigError("duration", duration_s, "must be a positive number of seconds")
+    check_duration(duration_s)
     loop = ClosedLoop(config, velocity_mps, timing_adapter, backend, first_support_side)
     result = SimulationResult(config=config, ticks=[], settings=dict(settings or {}))
-    num_ticks = int(round(duration_s / config.sampling_time_s))
-    for _ in range(num_ticks):
+    return run_until_failure(loop, push, duration_s, result)
+
+
+def check_duration(duration_s: float) -> None:
+    """Raises ConfigError unless duration_s is a positive number of seconds."""
+    if not (math.isfinite(duration_s) and duration_s > 0.0):
+        raise ConfigError("duration", duration_s, "must be a positive number of seconds")
+
+
+def run_until_failure(loop: Any, push: Push | None, duration_s: float,
+                      result: SimulationResult) -> SimulationResult:
+    """Step a closed loop for duration_s [s] and stop at its first failure.
+
+    `loop` is anything with ``step(push) -> record`` (IS-MPC's or the DCM method's).
+    """
+    for _ in range(int(round(duration_s / result.config.sampling_time_s))):
         record = loop.step(push)
         result.ticks.append(record)
         if "fell" in record:
