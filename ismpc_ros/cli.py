@@ -81,6 +81,9 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a parameter of the params file (repeatable)")
     rep.add_argument("--json", metavar="OUT", help="also write the table as JSON")
+    rep.add_argument("--require-recovery", action="store_true",
+                     help="a push is withstood only if the walk is back to its commanded "
+                          "velocity (+-0.05 m/s) over the last second")
 
     fig = sub.add_parser("figures", help="draw the paper-like figures (Fig. 4, Fig. 6)")
     fig.add_argument("--out", default="doc/figures", metavar="DIR")
@@ -233,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
                                   f"must be one of {', '.join(SECTIONS)}")
             overrides = parse_overrides(args.set)
             load_robot(SECTIONS[args.section]["robot"], overrides)
-            report = reproduce(args.section, overrides, push_time_s=args.push_time)
+            report = reproduce(args.section, overrides, push_time_s=args.push_time,
+                               require_recovery=args.require_recovery)
             print(format_reproduction(report))
             if args.json:
                 Path(args.json).parent.mkdir(parents=True, exist_ok=True)

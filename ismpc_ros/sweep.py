@@ -34,6 +34,7 @@ class SweepSpec:
     push_duration_s: float = 0.1
     footprint_m: float | None = None
     overrides: tuple[tuple[str, object], ...] = ()
+    require_recovery: bool = False  # also ask the walk to be back to its commanded velocity
 
 
 def withstands(spec: SweepSpec, force_n: float) -> bool:
@@ -43,7 +44,26 @@ def withstands(spec: SweepSpec, force_n: float) -> bool:
     duration = spec.push_time_s + spec.push_duration_s + RECOVERY_TIME_S
     result = run_controller(spec.controller, config, duration,
                             push=Push(force, spec.push_time_s, spec.push_duration_s))
-    return not result.fell
+    if result.fell:
+        return False
+    return not spec.require_recovery or recovered(result.ticks, config.walk_velocity_mps)
+
+
+#: the walk has recovered when its CoM velocity over the last second is this close to the
+#: commanded one, on each axis [m/s]
+RECOVERY_TOLERANCE_MPS = 0.05
+
+
+def recovered(ticks: list[dict[str, Any]], velocity_mps: tuple[float, float],
+              window_s: float = 1.0) -> bool:
+    """True when the mean CoM velocity of the last window_s is the commanded one (+-5 cm/s)."""
+    end = ticks[-1]
+    start = next(t for t in ticks if t["t"] >= end["t"] - window_s)
+    span = end["t"] - start["t"]
+    if span <= 0.0:
+        return False
+    return all(abs((end["com"][i] - start["com"][i]) / span - velocity_mps[i])
+               <= RECOVERY_TOLERANCE_MPS for i in range(2))
 
 
 def _job(args: tuple[SweepSpec, float]) -> bool:
@@ -129,7 +149,8 @@ SECTIONS: dict[str, dict[str, Any]] = {
 
 
 def reproduce(section: str, overrides: dict[str, object] | None = None,
-              workers: int = 2, push_time_s: float | None = None) -> dict[str, Any]:
+              workers: int = 2, push_time_s: float | None = None,
+              require_recovery: bool = False) -> dict[str, Any]:
     """Sweep every controller and axis of a section of the paper; rows beside the paper's."""
     setup = dict(SECTIONS[section])
     if push_time_s is not None:
@@ -138,7 +159,8 @@ def reproduce(section: str, overrides: dict[str, object] | None = None,
     for controller in setup["controllers"]:
         for axis in ("x", "y"):
             spec = SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
-                             setup["footprint_m"], tuple(sorted((overrides or {}).items())))
+                             setup["footprint_m"], tuple(sorted((overrides or {}).items())),
+                             require_recovery)
             result = sweep(spec, workers=workers)
             paper = PAPER_RANGES.get((section, controller, axis))
             rows.append({"controller": controller, "axis": axis,
@@ -146,6 +168,7 @@ def reproduce(section: str, overrides: dict[str, object] | None = None,
                          "runs": len(result["runs"]), "wall_time_s": result["wall_time_s"]})
     return {"section": section, "overrides": dict(overrides or {}), "rows": rows,
             "push_time_s": setup["push_time_s"], "footprint_m": setup["footprint_m"],
+            "require_recovery": require_recovery,
             "ratios": _ratios(rows, setup["controllers"])}
 
 
@@ -170,6 +193,8 @@ def format_reproduction(report: dict[str, Any]) -> str:
     lines = [f"Sect. {report['section']} push ranges (bisection to 1 N), push at "
              f"{report['push_time_s']:g} s for 0.1 s"
              + (f", d_z = {report['footprint_m']:g} m" if report["footprint_m"] else "")
+             + (", withstood = no failure and back to the commanded velocity"
+                if report.get("require_recovery") else "")
              + (f", overrides {report['overrides']}" if report["overrides"] else ""),
              f"  {'controller':<12}{'axis':<6}{'ours [N]':>22}{'paper [N]':>22}"
              f"{'min diff':>10}{'max diff':>10}"]
