@@ -16,20 +16,11 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from .core.feasibility import conservative_estimate, feasibility_coefficients  # noqa: E402
-from .core.simulation import ClosedLoop, Push, TimingContext  # noqa: E402
+from .core.simulation import ClosedLoop, Push  # noqa: E402
 from .core.sta import StepTimingAdapter  # noqa: E402
 from .robots import load_robot  # noqa: E402
 
 PUSH = Push((97.5, -136.5), 2.7, 0.1)
-
-
-def _context(loop: ClosedLoop, t_s: float, plan) -> TimingContext:
-    return TimingContext(
-        in_double_support=plan.is_double_support(t_s),
-        support_touchdown_time_s=loop.schedule.support_touchdown_time_s,
-        swing_foot_position_in_world=loop.swing.position.copy(),
-        previous_target_in_world=(None if loop.last_solution is None
-                                  else loop.last_solution.first_footstep_in_world))
 
 
 def region_bounds(loop: ClosedLoop, adapter: StepTimingAdapter) -> tuple[np.ndarray, np.ndarray]:
@@ -37,7 +28,7 @@ def region_bounds(loop: ClosedLoop, adapter: StepTimingAdapter) -> tuple[np.ndar
     t = loop.time_s
     plan = loop.schedule.window(t)
     coefficients = feasibility_coefficients(t, plan, loop.config)
-    dl_min, dl_max, _ = adapter.timing_interval(t, plan, _context(loop, t, plan))
+    dl_min, dl_max, _ = adapter.timing_interval(t, plan, loop.timing_context(t, plan))
     lo = min(dl_min, dl_max, coefficients.delta_lambda)
     hi = max(dl_min, dl_max, coefficients.delta_lambda)
     estimate = conservative_estimate(coefficients, lo, hi)
@@ -90,7 +81,7 @@ def figure_6(out: Path) -> Path:
     # the adaptation of this tick, as the loop would make it before IS-MPC runs
     t = loop.time_s
     plan = loop.schedule.window(t)
-    decision = adapter.adapt(t, plan, loop.state, _context(loop, t, plan))
+    decision = adapter.adapt(t, plan, loop.state, loop.timing_context(t, plan))
     if decision.landing_time_s is not None:
         loop.schedule.shift_next_landing(decision.landing_time_s, plan.is_double_support(t))
     _, with_sta = region_bounds(loop, adapter)

@@ -19,10 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from msg_adapters.stamps import serialized_stamp_ns
-
 from .robots import params_directory
 
 NODES = ("footstep_plan_node", "sta_node", "gait_generator_node", "lip_plant_node")
@@ -163,7 +159,6 @@ class Recorder:
         self.subscribed: set[str] = set()
         self.subscriptions: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
-        self.receive_ns: dict[str, dict[int, int]] = {"/com_state": {}, "/reference": {}}
         self._message_class = message_class
         self._qos = {"/footstep_plan": LATCHED_QOS, "/external_wrench": LATCHED_QOS}
         # keep everything: the recorder must not lose a cycle when it falls behind
@@ -187,8 +182,6 @@ class Recorder:
             now = time.time_ns()
             self.writer.write(topic, data, now)
             self.counts[topic] = self.counts.get(topic, 0) + 1
-            if topic in self.receive_ns:
-                self.receive_ns[topic].setdefault(serialized_stamp_ns(data), now)
 
         self.subscriptions[topic] = self.node.create_subscription(cls, topic, on_message, qos,
                                                                   raw=True)
@@ -203,15 +196,9 @@ class Recorder:
             if types and topic not in self.subscribed and not topic.startswith("/rosout"):
                 self.subscribe(topic, types[0])
 
-    def latencies_ms(self) -> np.ndarray:
-        """Per cycle: reception of the reference minus reception of the state [ms]."""
-        state, ref = self.receive_ns["/com_state"], self.receive_ns["/reference"]
-        common = sorted(set(state) & set(ref))
-        return np.array([(ref[s] - state[s]) * 1e-6 for s in common])
-
 
 def run_graph(run: GraphRun) -> dict[str, Any]:
-    """Start the graph, record it, stop it; returns paths, counts and latencies."""
+    """Start the graph, record it, stop it; returns paths, counts and exit codes."""
     import rclpy
 
     from msg_adapters.state import force_to_wrench, velocity_to_twist
@@ -272,7 +259,6 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
             codes = stop_graph(procs)
-            latencies = recorder.latencies_ms()
             counts = dict(recorder.counts)
         node.destroy_node()
     finally:
@@ -280,7 +266,7 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
             stop_graph(procs)
         rclpy.try_shutdown(context=context)
     return {"bag": str(bag_path), "domain_id": domain_id, "exit_codes": codes,
-            "counts": counts, "latency_ms": latencies, "wall_time_s": time.monotonic() - started,
+            "counts": counts, "wall_time_s": time.monotonic() - started,
             "logs": str(out / "logs")}
 
 
@@ -381,7 +367,6 @@ def demo(run: GraphRun) -> dict[str, Any]:
     gait = analysis["diagnostics"].get("ismpc_ros: gait_generator_node", {})
     qp_failures = int(gait.get("qp_failures", "0"))
     expected = int(round(run.duration_s / config.sampling_time_s))
-    latency = result["latency_ms"]
     summary = {
         "robot": run.robot,
         "sta": run.sta,
@@ -392,10 +377,6 @@ def demo(run: GraphRun) -> dict[str, Any]:
         "fell": None if fell == "no" else fell,
         "qp_failures": qp_failures,
         "timing_adaptations": adaptations(ticks),
-        "latency_ms": ({"median": float(np.median(latency)),
-                        "p99": float(np.percentile(latency, 99)),
-                        "max": float(np.max(latency)), "cycles": int(latency.size)}
-                       if latency.size else None),
         "nodes": {name.split(": ", 1)[-1]: values
                   for name, values in analysis["diagnostics"].items()},
         "bag": result["bag"],

@@ -167,6 +167,15 @@ class ClosedLoop:
         """The last IS-MPC solution found."""
         return self.gait.last_solution
 
+    def timing_context(self, t_s: float, plan: FootstepPlan) -> TimingContext:
+        """What the timing adapter needs at t_s besides the plan and the LIP state."""
+        return TimingContext(
+            in_double_support=plan.is_double_support(t_s),
+            support_touchdown_time_s=self.schedule.support_touchdown_time_s,
+            swing_foot_position_in_world=self.gait.swing.position.copy(),
+            previous_target_in_world=self.gait.previous_target_in_world,
+        )
+
     def step(self, push: Push | None = None,
              on_solution: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
         """Run one sampling interval; returns the tick record ("fell" set on failure)."""
@@ -183,13 +192,8 @@ class ClosedLoop:
         sta_started = time.perf_counter()
         decision = None
         if self.timing_adapter is not None:
-            context = TimingContext(
-                in_double_support=in_ds,
-                support_touchdown_time_s=self.schedule.support_touchdown_time_s,
-                swing_foot_position_in_world=self.gait.swing.position.copy(),
-                previous_target_in_world=self.gait.previous_target_in_world,
-            )
-            decision = self.timing_adapter.adapt(t, plan, self.state, context)
+            decision = self.timing_adapter.adapt(t, plan, self.state,
+                                                 self.timing_context(t, plan))
             if decision.landing_time_s is not None and decision.landing_time_s != candidate_next:
                 self.schedule.shift_next_landing(decision.landing_time_s, in_ds)
                 plan = self.schedule.window(t)
