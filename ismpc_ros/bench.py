@@ -81,6 +81,30 @@ def bench_sta(config: RobotConfig, num_ticks: int) -> dict[str, Any]:
             "setup_and_solve": _stats_us(total)}
 
 
+#: pushes after which QP-STA has no feasible timing, so the next-step rule of Sect. V-C runs
+#: (HRP-4 with the point-like feet of Sect. V-B; NAO as in its recorded logs, but harder)
+RULE_PUSHES = {"hrp4": (0.01, Push((250.0, 0.0), 3.2, 0.1)),
+               "nao": (None, Push((16.0, 0.0), 2.7, 0.1))}
+
+
+def bench_next_step_rule(config: RobotConfig, walks: int = 12) -> dict[str, Any]:
+    """The Sect. V-C search over the next step's duration, on the ticks where it runs."""
+    footprint, push = RULE_PUSHES[config.robot_name]
+    if footprint is not None:
+        config = config.replace(footprint_x_m=footprint, footprint_y_m=footprint)
+    samples: list[float] = []
+    for _ in range(walks):
+        loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))
+        while loop.time_s < push.end_s + 1.0:
+            record = loop.step(push)
+            if "sta_following_step_time_s" in record:
+                samples.append(record["sta_following_step_time_s"])
+            if "fell" in record:
+                break
+    return {"push": [*push.force_n, push.start_s, push.duration_s], "footprint_m": footprint,
+            "runs": len(samples), "search": _stats_us(samples) if samples else None}
+
+
 def run_bench(ticks: int = MIN_TICKS, robots: tuple[str, ...] = ("hrp4", "nao"),
               backends: list[str] | None = None) -> dict[str, Any]:
     """Run every benchmark and return the figures as a JSON-able document."""
@@ -100,6 +124,8 @@ def run_bench(ticks: int = MIN_TICKS, robots: tuple[str, ...] = ("hrp4", "nao"),
             "rows": rows,
         }
         report.setdefault("sta", {})[robot] = bench_sta(config, ticks)
+        if robot in RULE_PUSHES:
+            report["sta"][robot]["next_step_rule"] = bench_next_step_rule(config)
         report.setdefault("dcm", {})[robot] = bench_dcm(config, ticks)
     if "nao" in robots:
         from .core.nao_bench import bench_ik
@@ -138,6 +164,13 @@ def format_report(report: dict[str, Any]) -> str:
             f"{entry['solve']['p99_us']:.1f} us; set-up + solve med "
             f"{entry['setup_and_solve']['median_us']:.1f} us, p99 "
             f"{entry['setup_and_solve']['p99_us']:.1f} us")
+        rule = entry.get("next_step_rule")
+        if rule and rule["search"]:
+            fx, fy, t0, _ = rule["push"]
+            lines.append(
+                f"  Sect. V-C next-step search, {robot} ({rule['runs']} runs after a ({fx:g}, "
+                f"{fy:g}) N push at {t0:g} s): med {rule['search']['median_us']:.1f} us, p99 "
+                f"{rule['search']['p99_us']:.1f} us")
     for robot, entry in report.get("dcm", {}).items():
         lines.append(
             f"DCM step timing QP per solve, {robot} ({entry['num_qps']} QPs over "

@@ -27,4 +27,5 @@
     walk_velocity_mps: [0.1, 0.0]
     tail_preview_s: 3.0
     sta_swing_time_bound: false  # LIP reproduction of Sect. V: see README, 'The swing-time bound'
+    sta_adapt_next_step: true    # Sect. V-C: re-time the next step when QP-STA is infeasible
     qp_backend: daqp

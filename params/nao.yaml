@@ -27,5 +27,6 @@
     walk_velocity_mps: [0.1, 0.0]
     tail_preview_s: 1.5
     sta_swing_time_bound: true  # the robot's swing foot is bounded by v_sw_max
+    sta_adapt_next_step: true    # Sect. V-C: re-time the next step when QP-STA is infeasible
     qp_backend: daqp
     swing_profile: cubic         # lands on time at zero speed: joint speeds NAO can follow

@@ -261,6 +261,46 @@ def test_shift_next_landing_in_double_support_retimes_the_current_ramp():
     assert new_previous == previous
 
 
+@pytest.mark.parametrize("in_double_support, t", [(False, 0.3), (True, 0.1)])
+@pytest.mark.parametrize("shift, following", [(-0.13, (0.31, 0.124)), (0.05, (0.6, 0.2)),
+                                              (0.0, (0.25, 0.2))])
+def test_shift_next_landing_with_the_following_step(in_double_support, t, shift, following):
+    # the Sect. V-C rule re-times the step that starts at t_s^1: the schedule and
+    # FootstepPlan.retimed agree, step j = 1 lasts T_s with a double support of T_ds, and every
+    # later timestamp moves with t_s^2
+    cfg, schedule = walking_schedule()
+    plan = schedule.window(t)
+    new_landing = plan.next_landing_time_s + shift
+    expected = plan.retimed(new_landing, in_double_support, following)
+    applied = schedule.shift_next_landing(new_landing, in_double_support, following)
+    assert applied == pytest.approx(shift, abs=1e-15)
+    got = schedule.window(t).validate()
+    n = expected.landing_times_s.shape[0]
+    np.testing.assert_allclose(got.landing_times_s[:n], expected.landing_times_s, atol=1e-12)
+    np.testing.assert_allclose(got.ds_end_times_s[:n], expected.ds_end_times_s, atol=1e-12)
+    np.testing.assert_array_equal(got.positions_in_world[:n], plan.positions_in_world)
+    landing, ds_end = got.landing_times_s, got.ds_end_times_s
+    assert landing[2] == pytest.approx(new_landing, abs=1e-12)
+    assert landing[3] - landing[2] == pytest.approx(following[0], abs=1e-12)
+    assert ds_end[2] - landing[2] == pytest.approx(following[1], abs=1e-12)
+    assert got.following_step_s == pytest.approx(following, abs=1e-9)
+    later = landing[2] + following[0] - plan.landing_times_s[3]
+    np.testing.assert_allclose(landing[3:n] - plan.landing_times_s[3:], later, atol=1e-12)
+    np.testing.assert_allclose(ds_end[3:n] - plan.ds_end_times_s[3:], later, atol=1e-12)
+    # the later steps keep their durations and double supports
+    np.testing.assert_allclose(np.diff(landing[3:n]), np.diff(plan.landing_times_s[3:]),
+                               atol=1e-12)
+
+
+def test_following_step_of_a_plan_without_a_second_candidate():
+    plan = make_plan([(0, -0.1), (0, 0.1), (0.1, -0.1)], [RIGHT, LEFT, RIGHT],
+                     [0.0, 0.5, 1.0], [0.2, 0.7, 1.2])
+    assert plan.following_step_s is None
+    # nothing to re-time after t_s^1: only t_s^1 moves
+    moved = plan.retimed(0.9, False, (0.3, 0.1))
+    np.testing.assert_allclose(moved.landing_times_s, [0.0, 0.5, 0.9])
+
+
 def test_window_after_shift_extends_from_the_shifted_candidates():
     cfg, schedule = walking_schedule()
     schedule.window(0.3)

@@ -639,3 +639,109 @@ def test_nominal_walks_with_sta_do_not_fall(robot_name):
     assert len(landings) > 30
     assert np.all(durations >= cfg.step_duration_min_s - cfg.sampling_time_s - 1e-9)
     assert np.all(durations <= cfg.step_duration_max_s + cfg.sampling_time_s + 1e-9)
+
+
+# --- (e) Sect. V-C: landing at once and adapting the next step --------------------------------
+V_B_X_PUSH = Push((250.0, 0.0), 3.2, 0.1)  # d_z = 0.01 m: lost by landing at once alone
+
+
+def v_b_config(adapt_next_step: bool = True):
+    cfg = load_robot("hrp4")
+    return cfg.replace(footprint_x_m=0.01, footprint_y_m=0.01,
+                       sta_adapt_next_step=adapt_next_step)
+
+
+NEXT_STEP_RUNS = {  # config, push: runs where the rule re-times the next step
+    "hrp4 V-B": (lambda: v_b_config(), V_B_X_PUSH),
+    "nao": (lambda: load_robot("nao"), Push((16.0, 0.0), 2.7, 0.1)),
+}
+
+
+@cache
+def next_step_ticks(run: str) -> tuple:
+    """The ticks of a run where the rule re-timed the next step."""
+    config, push = NEXT_STEP_RUNS[run]
+    ticks = capture_sta(config(), 4.5, push=push)
+    return tuple(t for t in ticks if t.decision.following_step_s is not None)
+
+
+def with_following_step(cfg, tick: StaTick, duration_s: float, double_support_s: float):
+    """The tick's plan re-timed by its decision, the next step resized (through the schedule)."""
+    schedule = schedule_of(cfg, tick.plan)
+    landing = (tick.plan.next_landing_time_s if tick.decision.landing_time_s is None
+               else tick.decision.landing_time_s)
+    schedule.shift_next_landing(landing, tick.context.in_double_support,
+                                (duration_s, double_support_s))
+    return schedule.window(tick.t_s)
+
+
+@pytest.mark.slow
+def test_adapting_the_next_step_recovers_where_landing_at_once_cannot():
+    # Sect. V-B's footprint, a 250 N forward push at the start of a single support: x needs an
+    # early landing, y then leaves F unless the step after it is shorter
+    alone = simulate(v_b_config(False), 9.0, push=V_B_X_PUSH,
+                     timing_adapter=StepTimingAdapter(v_b_config(False)))
+    assert alone.fell is True and 3.2 < alone.failure_time_s < 3.4
+    result = simulate(v_b_config(), 9.0, push=V_B_X_PUSH,
+                      timing_adapter=StepTimingAdapter(v_b_config()))
+    assert result.fell is False, (result.failure_reason, result.failure_time_s)
+    rule = [r for r in result.ticks if "sta_following_step_s" in r]
+    assert rule and rule[0]["sta_status"] == STATUS_STEP_EARLY
+    assert rule[0]["sta_following_step_recovers"] is True
+    assert rule[0]["sta_following_step_s"][0] < 0.5 - 0.05  # a quicker next step
+    # the plan the gait generator used holds the re-timed step
+    tick = next(r for r in result.ticks if r["t"] == rule[0]["t"])
+    duration, double_support = rule[0]["sta_following_step_s"]
+    landings = [c[3] for c in tick["candidates"]]
+    assert landings[1] - landings[0] == pytest.approx(duration, abs=1e-9)
+    assert tick["candidates"][0][4] - landings[0] == pytest.approx(double_support, abs=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("run", NEXT_STEP_RUNS)
+def test_adapted_next_step_against_quadrature_and_qp_mpc(run):
+    cfg = NEXT_STEP_RUNS[run][0]()
+    ticks = next_step_ticks(run)
+    assert len(ticks) >= 2
+    recovered = 0
+    for tick in ticks:
+        where = f"{cfg.robot_name} t = {tick.t_s:.2f} {tick.decision.status}"
+        duration, double_support = tick.decision.following_step_s
+        landing = tick.plan.landing_times_s
+        share = (tick.plan.ds_end_times_s[2] - landing[2]) / (landing[3] - landing[2])
+        target = np.asarray(tick.context.previous_target_in_world)[:2]
+        transfer = np.max(np.abs(target - tick.plan.positions_in_world[1]))
+        assert tick.decision.status in (STATUS_STEP_EARLY, STATUS_LEAST_VIOLATION,
+                                        STATUS_TIMING), where
+        assert cfg.step_duration_min_s - 1e-9 <= duration <= cfg.step_duration_max_s + 1e-9
+        # the double support keeps its share, and lets the ZMP move at v_z_max at most
+        assert double_support == pytest.approx(
+            min(max(share * duration, transfer / cfg.zmp_velocity_max_mps), duration), abs=1e-9)
+        if cfg.sta_swing_time_bound:
+            travel = np.max(np.abs(tick.plan.positions_in_world[3]
+                                   - tick.plan.positions_in_world[1]))
+            assert duration - double_support >= travel / cfg.swing_velocity_max_mps - 1e-9
+        if not tick.decision.report["sta_following_step_recovers"]:
+            continue
+        xu = divergent(tick.state, cfg.eta)
+        # F by quadrature on the re-timed plan holds (x_u, y_u) with the margins...
+        plan = with_following_step(cfg, tick, duration, double_support)
+        left = margins_left(feasibility_bounds_quadrature(cfg, tick.t_s, *plan_arrays(plan)), xu)
+        assert np.all(left >= eps_of(cfg) - 1e-9), (where, left)
+        # ... so QP-MPC is feasible there (margins beyond its discretization gap) ...
+        first, kinks = discretization_margins(cfg, tick.t_s, plan, tick.state[:, 2])
+        if np.all(left > first + kinks + 1e-6):
+            assert IsMpc(cfg).solve(tick.t_s, plan, tick.state).found, where
+        # ... and no duration on the grid nearer the candidate's would do
+        candidate = landing[3] - landing[2]
+        for nearer in np.arange(cfg.step_duration_min_s, cfg.step_duration_max_s + 1e-9, 0.01):
+            if abs(nearer - candidate) >= abs(duration - candidate) - 1e-9:
+                continue
+            ds = min(max(share * nearer, transfer / cfg.zmp_velocity_max_mps), nearer)
+            if cfg.sta_swing_time_bound and nearer - ds < travel / cfg.swing_velocity_max_mps:
+                continue
+            other = with_following_step(cfg, tick, nearer, ds)
+            bounds = feasibility_bounds_quadrature(cfg, tick.t_s, *plan_arrays(other))
+            assert np.any(margins_left(bounds, xu) < eps_of(cfg) - 1e-9), (where, nearer)
+        recovered += 1
+    assert recovered >= 1

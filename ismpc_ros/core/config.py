@@ -70,6 +70,10 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("sta_swing_time_bound", bool, True,
               "QP-STA bounds the single support by the swing foot's time to reach the footstep "
               "(eps_t = distance / v_sw_max); false keeps only T_s_min there"),
+    ParamSpec("sta_adapt_next_step", bool, True,
+              "when QP-STA has no feasible timing, the Sect. V-C rule also re-times the next "
+              "step (its duration in [T_s_min, T_s_max]) so that F holds (x_u, y_u); false "
+              "only lands as soon as allowed"),
     ParamSpec("qp_backend", str, "daqp", "IS-MPC QP backend",
               choices=("daqp", "piqp", "quadprog", "qpsolvers-daqp")),
     ParamSpec("swing_profile", str, "speed_bound",
@@ -112,6 +116,7 @@ class RobotConfig:
     sta_swing_time_bound: bool
     qp_backend: str
     swing_profile: str = "speed_bound"
+    sta_adapt_next_step: bool = True
 
     @property
     def eta(self) -> float:

@@ -50,6 +50,15 @@ class FootstepPlan:
         """t_s^1, the end of the current step [s] (infinite when no candidate is left)."""
         return float(self.landing_times_s[2]) if self.num_candidates > 0 else float("inf")
 
+    @property
+    def following_step_s(self) -> tuple[float, float] | None:
+        """(T_s, T_ds) [s] of the step that starts at t_s^1, None without footstep j = 2."""
+        if self.num_candidates < 2:
+            return None
+        landing = self.landing_times_s
+        return (round(float(landing[3] - landing[2]), 9),
+                round(float(self.ds_end_times_s[2] - landing[2]), 9))
+
     def validate(self) -> FootstepPlan:
         """Check shapes, finiteness, sides and timing; return self.
 
@@ -90,11 +99,14 @@ class FootstepPlan:
                 raise PlanError("double support lasts beyond the next footstep", i - 1)
         return self
 
-    def retimed(self, next_landing_time_s: float, in_double_support: bool) -> FootstepPlan:
+    def retimed(self, next_landing_time_s: float, in_double_support: bool,
+                following_step_s: tuple[float, float] | None = None) -> FootstepPlan:
         """The plan with t_s^1 moved to next_landing_time_s [s].
 
         Later timestamps shift by the same amount and, in double support, so does the current
-        ramp: the convention of GaitSchedule.shift_next_landing.
+        ramp: the convention of GaitSchedule.shift_next_landing. With following_step_s =
+        (T_s, T_ds) [s], the step that starts at t_s^1 then lasts T_s (t_s^2 - t_s^1) with a
+        double support of T_ds, and the timestamps after it shift with t_s^2.
         """
         shift = float(next_landing_time_s) - self.next_landing_time_s
         first = 1 if in_double_support else 2
@@ -102,6 +114,12 @@ class FootstepPlan:
         ds_end = self.ds_end_times_s.copy()
         landing[first:] += shift
         ds_end[first:] += shift
+        if following_step_s is not None and landing.shape[0] > 3:
+            duration, double_support = following_step_s
+            ds_end[2] = landing[2] + double_support
+            later = landing[2] + duration - landing[3]
+            landing[3:] += later
+            ds_end[3:] += later
         return FootstepPlan(self.positions_in_world, self.sides, landing, ds_end)
 
     def is_double_support(self, t_s: float) -> bool:

@@ -150,17 +150,20 @@ class GaitSchedule:
                            + self._config.tail_preview_s + self._config.step_duration_s)
         return landed
 
-    def shift_next_landing(self, new_landing_time_s: float, in_double_support: bool) -> float:
+    def shift_next_landing(self, new_landing_time_s: float, in_double_support: bool,
+                           following_step_s: tuple[float, float] | None = None) -> float:
         """Set t_s^1 to a new time; later timestamps shift by the same amount.
 
         In double support the current double support ramp is re-timed with it (the single
         support duration of the current step is kept), which is the parametrization of the
-        paper's feasibility bounds (14)-(15). Returns the shift applied [s].
+        paper's feasibility bounds (14)-(15). With following_step_s = (T_s, T_ds) [s], the step
+        that starts at t_s^1 is resized as in FootstepPlan.retimed (the Sect. V-C rule adapting
+        the next step). Returns the shift applied to t_s^1 [s].
         """
         if not self._upcoming:
             return 0.0
         shift = float(new_landing_time_s) - self._upcoming[0].landing_time_s
-        if shift == 0.0:
+        if shift == 0.0 and following_step_s is None:
             return 0.0
         self._upcoming = [
             replace(fs, landing_time_s=fs.landing_time_s + shift,
@@ -171,5 +174,14 @@ class GaitSchedule:
             self.support = replace(self.support,
                                    landing_time_s=self.support.landing_time_s + shift,
                                    ds_end_time_s=self.support.ds_end_time_s + shift)
+        if following_step_s is not None and len(self._upcoming) > 1:
+            duration, double_support = following_step_s
+            first, *rest = self._upcoming
+            later = first.landing_time_s + duration - rest[0].landing_time_s
+            self._upcoming = [
+                replace(first, ds_end_time_s=first.landing_time_s + double_support),
+                *(replace(fs, landing_time_s=fs.landing_time_s + later,
+                          ds_end_time_s=fs.ds_end_time_s + later) for fs in rest),
+            ]
         self._plan = None
         return shift

@@ -61,11 +61,16 @@ class TimingContext:
 
 @dataclass(frozen=True)
 class TimingDecision:
-    """A timing adapter's answer: the new t_s^1 (None: keep the candidate) and a report."""
+    """A timing adapter's answer: the new t_s^1 (None: keep the candidate) and a report.
+
+    following_step_s, when set, is the new (T_s, T_ds) [s] of the step that starts at t_s^1
+    (the Sect. V-C rule: when no timing of the current step is feasible, adapt the next step).
+    """
 
     landing_time_s: float | None
     status: str
     report: dict[str, Any] = field(default_factory=dict)
+    following_step_s: tuple[float, float] | None = None
 
 
 class TimingAdapter(Protocol):
@@ -194,8 +199,11 @@ class ClosedLoop:
         if self.timing_adapter is not None:
             decision = self.timing_adapter.adapt(t, plan, self.state,
                                                  self.timing_context(t, plan))
-            if decision.landing_time_s is not None and decision.landing_time_s != candidate_next:
-                self.schedule.shift_next_landing(decision.landing_time_s, in_ds)
+            if decision.landing_time_s is not None and (
+                    decision.landing_time_s != candidate_next
+                    or decision.following_step_s is not None):
+                self.schedule.shift_next_landing(decision.landing_time_s, in_ds,
+                                                 decision.following_step_s)
                 plan = self.schedule.window(t)
         sta_time = time.perf_counter() - sta_started
 

@@ -34,6 +34,9 @@ STATUS_TIMING = "timing_infeasible"  # the timing limits alone leave no interval
 STATUS_DISABLED = "disabled"  # monitoring only (STA off)
 STATUS_NO_STEP = "no_step"  # no candidate footstep to time
 
+#: resolution of the search over the next step's duration in the Sect. V-C rule [s]
+FOLLOWING_STEP_GRID_S = 0.01
+
 
 @dataclass(frozen=True)
 class StaProblem:
@@ -44,6 +47,15 @@ class StaProblem:
     b: Sequence[float]
     delta_lambda_min: float
     delta_lambda_max: float
+
+
+@dataclass(frozen=True)
+class FollowingStep:
+    """The re-timed step after t_s^1 (Sect. V-C rule) and whether F then holds (x_u, y_u)."""
+
+    duration_s: float
+    double_support_s: float
+    recovers: bool
 
 
 @dataclass(frozen=True)
@@ -162,6 +174,7 @@ class StepTimingAdapter:
             return TimingDecision(None, STATUS_NO_STEP)
         eta = self.config.eta
         problem, estimate, eps_t = self.problem(t_s, plan, state, context)
+        following = None
         started = time.perf_counter()
         solution = solve_sta(problem)
         self.last_solve_time_s = time.perf_counter() - started
@@ -177,6 +190,12 @@ class StepTimingAdapter:
             chosen, status = problem.delta_lambda_max, STATUS_STEP_EARLY
         else:
             chosen, status = least_violation(problem), STATUS_LEAST_VIOLATION
+        rule_time_s = None
+        if self.enabled and not solution.feasible and self.config.sta_adapt_next_step:
+            rule_started = time.perf_counter()
+            following = self.following_step(t_s, plan, state, context,
+                                            t_s + math.log(1.0 / chosen) / eta)
+            rule_time_s = time.perf_counter() - rule_started
         ab, gb = estimate.alpha_bar, estimate.gamma_bar
         report = {
             "xu_min": ab[0] * chosen + gb[0], "xu_max": ab[1] * chosen + gb[1],
@@ -187,6 +206,69 @@ class StepTimingAdapter:
             "sta_eps_t_s": eps_t,
             "sta_solve_time_s": self.last_solve_time_s,
         }
-        if chosen == problem.delta_lambda_candidate:
+        if rule_time_s is not None:
+            report["sta_following_step_time_s"] = rule_time_s
+        following_step_s = None
+        if following is not None:
+            following_step_s = (following.duration_s, following.double_support_s)
+            report["sta_following_step_s"] = list(following_step_s)
+            report["sta_following_step_recovers"] = following.recovers
+        if chosen == problem.delta_lambda_candidate and following is None:
             return TimingDecision(None, status, report)
-        return TimingDecision(t_s + math.log(1.0 / chosen) / eta, status, report)
+        return TimingDecision(t_s + math.log(1.0 / chosen) / eta, status, report,
+                              following_step_s)
+
+    def following_step(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
+                       context: TimingContext, landing_s: float) -> FollowingStep | None:
+        """Sect. V-C: the step that starts at t_s^1 = landing_s, re-timed to recover.
+
+        When QP-STA finds no timing of the current step, the step after it is adapted: its
+        duration T in [T_s_min, T_s_max] is the one closest to the candidate's whose exact
+        region F holds (x_u, y_u) with the margins, or else the one with the least violation.
+        Its double support keeps its share of the step but never drops below the time the ZMP
+        needs to reach footstep j = 1 at v_z_max (the double support eps_t of QP-STA); with the
+        swing-time bound its single support also leaves the swing foot the time it needs.
+        Returns None when the candidate timing is kept.
+        """
+        if plan.num_candidates < 2:
+            return None
+        cfg = self.config
+        landing = plan.landing_times_s
+        positions = plan.positions_in_world
+        candidate = float(landing[3] - landing[2])
+        share = float(plan.ds_end_times_s[2] - landing[2]) / candidate
+        target = (positions[2] if context.previous_target_in_world is None
+                  else np.asarray(context.previous_target_in_world[:2], dtype=float))
+        transfer_s = float(np.abs(target - positions[1]).max()) / cfg.zmp_velocity_max_mps
+        swing_s = 0.0
+        if cfg.sta_swing_time_bound:
+            # the support foot swings to footstep j = 2 during the single support of the step
+            swing_s = float(np.abs(positions[3] - positions[1]).max()) / cfg.swing_velocity_max_mps
+        (xc, xv, _), (yc, yv, _) = state.tolist()
+        xu, yu = xc + xv / cfg.eta, yc + yv / cfg.eta
+        ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
+        in_ds = context.in_double_support
+
+        def timing(duration_s: float) -> tuple[float, float]:
+            return duration_s, min(max(share * duration_s, transfer_s), duration_s)
+
+        def violation(duration_s: float) -> float:
+            retimed = plan.retimed(landing_s, in_ds, timing(duration_s))
+            lo_x, hi_x, lo_y, hi_y = feasibility_coefficients(t_s, retimed, cfg).bounds()
+            return max(lo_x + ex - xu, xu - hi_x + ex, lo_y + ey - yu, yu - hi_y + ey)
+
+        shortest = cfg.step_duration_min_s
+        longest = cfg.step_duration_max_s
+        count = int(math.ceil((longest - shortest) / FOLLOWING_STEP_GRID_S)) + 1
+        grid = [d for d in np.linspace(shortest, longest, count).tolist()
+                if d - timing(d)[1] >= swing_s]
+        if not grid:
+            return None
+        grid.append(min(max(candidate, grid[0]), longest))
+        grid.sort(key=lambda d: abs(d - candidate))
+        scored = [(violation(d), d) for d in grid]
+        feasible = [d for v, d in scored if v <= 0.0]
+        best = feasible[0] if feasible else min(scored)[1]
+        if abs(best - candidate) < 1e-9 and abs(timing(best)[1] - share * candidate) < 1e-9:
+            return None
+        return FollowingStep(*timing(best), bool(feasible))

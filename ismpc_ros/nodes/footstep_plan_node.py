@@ -139,12 +139,17 @@ class FootstepPlanNode(Node):
         adapted = got.get("adapted")
         if adapted is not None:
             try:
-                wanted = self.decoder.decode(adapted).next_landing_time_s
+                wanted = self.decoder.decode(adapted)
                 previous_t = (stamp_ns - self.delta_ns) * 1e-9
                 current = self.schedule.window(previous_t)
-                if abs(wanted - current.next_landing_time_s) > 1e-9:
-                    self.schedule.shift_next_landing(wanted,
-                                                     current.is_double_support(previous_t))
+                following = wanted.following_step_s
+                if following == current.following_step_s:
+                    following = None
+                if (abs(wanted.next_landing_time_s - current.next_landing_time_s) > 1e-9
+                        or following is not None):
+                    self.schedule.shift_next_landing(wanted.next_landing_time_s,
+                                                     current.is_double_support(previous_t),
+                                                     following)
             except IsmpcError as exc:
                 self.get_logger().error(f"cycle {t:.3f} s: ignored adapted_timing ({exc})")
         footsteps = got.get("footsteps")

@@ -143,7 +143,7 @@ class StaNode(Node):
             return
         self.statuses[decision.status] = self.statuses.get(decision.status, 0) + 1
         if decision.landing_time_s is not None:
-            plan = plan.retimed(decision.landing_time_s, in_ds)
+            plan = plan.retimed(decision.landing_time_s, in_ds, decision.following_step_s)
             self.last_output = plan_to_cdr(plan, stamp_ns)
         else:
             self.last_output = raw_plan  # the candidates, unchanged (no conversion)
