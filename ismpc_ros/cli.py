@@ -55,6 +55,9 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--footprint", type=float, metavar="D",
                     help="ZMP region size d_z on both axes [m]")
     sw.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    sw.add_argument("--scan", type=float, metavar="STEP",
+                    help="scan up from 0 N in STEP newtons before bisecting: the interval "
+                    "withstood up to the first failure met (default: bisect [0, 1000] N)")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a parameter of the params file (repeatable)")
     sw.add_argument("--json", metavar="OUT", help="write the interval and every run as JSON")
@@ -85,6 +88,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a parameter of the params file (repeatable)")
     rep.add_argument("--json", metavar="OUT", help="also write the table as JSON")
+    rep.add_argument("--scan", type=float, metavar="STEP",
+                     help="scan up from 0 N in STEP newtons before bisecting (see sweep)")
     rep.add_argument("--require-recovery", action="store_true",
                      help="a push is withstood only if the walk is back to its commanded "
                           "velocity (+-0.05 m/s) over the last second")
@@ -210,7 +215,7 @@ def _sweep(args: argparse.Namespace) -> int:
     Push((0.0, 0.0), args.push_time, args.push_duration)
     spec = SweepSpec(args.robot, args.controller, args.axis, args.push_time,
                      args.push_duration, args.footprint, tuple(sorted(overrides.items())))
-    result = sweep(spec, workers=max(1, args.workers))
+    result = sweep(spec, workers=max(1, args.workers), scan_step_n=args.scan)
     lo, hi = result["interval_n"]
     print(f"{args.robot} {args.controller} {args.axis}: withstands [{lo:.1f}, {hi:.1f}] N "
           f"(push at {args.push_time:g} s for {args.push_duration:g} s, "
@@ -248,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides = parse_overrides(args.set)
             load_robot(SECTIONS[args.section]["robot"], overrides)
             report = reproduce(args.section, overrides, push_time_s=args.push_time,
-                               require_recovery=args.require_recovery)
+                               require_recovery=args.require_recovery, scan_step_n=args.scan)
             print(format_reproduction(report))
             if args.json:
                 Path(args.json).parent.mkdir(parents=True, exist_ok=True)

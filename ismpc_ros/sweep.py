@@ -2,19 +2,22 @@
 
 A push of force F along the axis, applied at `push_time_s` for `push_duration_s`, is withstood
 when the run, lasting at least 5 s after the push, does not fail. The interval [F_min, F_max]
-around 0 is found by bisection to 1 N on each side; the two sides are bisected in parallel, one
-process per core, with a progress bar on stderr.
+around 0 is found by bisection to 1 N on each side (optionally after scanning up from 0 N, so
+that it is the interval withstood up to the first failure); the two sides are searched in
+parallel, one process per core, with progress on stderr.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
 from .controllers import run_controller, with_footprint
+from .core.errors import ConfigError
 from .core.simulation import Push
 from .robots import load_robot
 
@@ -70,56 +73,101 @@ def _job(args: tuple[SweepSpec, float]) -> bool:
     return withstands(*args)
 
 
-def _progress(done: int, total: int, started: float, label: str) -> None:
-    width = 30
-    filled = int(width * done / max(total, 1))
+def _progress(done: int, started: float, label: str) -> None:
     elapsed = time.perf_counter() - started
-    sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
-                     f"runs, {elapsed:5.1f} s")
+    sys.stderr.write(f"\r{label}: {done} runs, {elapsed:5.1f} s")
     sys.stderr.flush()
 
 
-def sweep(spec: SweepSpec, workers: int = 2, progress: bool = True) -> dict[str, Any]:
-    """Bisect both sides of the withstood interval; returns the interval and its evidence."""
+class _Side:
+    """The search on one side of 0: `lo` withstood, `hi` not (magnitudes [N]).
+
+    Without a scan step the side is bisected in [0, SEARCH_LIMIT_N] at once (after checking the
+    limit itself). With one, magnitudes step, 2 step, ... are tried until the first failure, and
+    only then is [last withstood, first failure] bisected: the interval found is then the one
+    withstood from 0 N up to the first failure the scan meets.
+    """
+
+    def __init__(self, sign: int, scan_step_n: float | None) -> None:
+        self.sign = sign
+        self.scan_step_n = scan_step_n
+        self.lo = 0.0
+        self.hi = SEARCH_LIMIT_N
+        self.scanning = scan_step_n is not None
+        self.limit_checked = self.scanning
+
+    @property
+    def done(self) -> bool:
+        return self.limit_checked and not self.scanning and self.hi - self.lo <= RESOLUTION_N
+
+    def next_force(self) -> float:
+        """The signed force to try next."""
+        if not self.limit_checked:
+            return self.sign * SEARCH_LIMIT_N
+        if self.scanning:
+            return self.sign * min(self.lo + float(self.scan_step_n or 0.0), SEARCH_LIMIT_N)
+        return self.sign * 0.5 * (self.lo + self.hi)
+
+    def record(self, force_n: float, withstood: bool) -> None:
+        magnitude = abs(force_n)
+        if not self.limit_checked:
+            self.limit_checked = True
+            if withstood:
+                self.lo = self.hi = SEARCH_LIMIT_N
+            return
+        if withstood:
+            self.lo = magnitude
+            if self.scanning and magnitude >= SEARCH_LIMIT_N:
+                self.scanning = False
+                self.hi = magnitude
+        else:
+            self.hi = magnitude
+            self.scanning = False
+
+
+def sweep(spec: SweepSpec, workers: int = 2, progress: bool = True,
+          scan_step_n: float | None = None,
+          judge: Callable[[float], bool] | None = None) -> dict[str, Any]:
+    """Find both sides of the withstood interval; returns the interval and its evidence.
+
+    scan_step_n: scan up from 0 N in these steps before bisecting (see _Side); None bisects
+    [0, SEARCH_LIMIT_N] directly, which finds one edge between withstood and failing forces
+    but, when the withstood set has holes, not necessarily the first.
+    judge: decides a force in this process instead of running the controller (tests).
+    """
+    if scan_step_n is not None and not (RESOLUTION_N <= scan_step_n <= SEARCH_LIMIT_N):
+        raise ConfigError("scan", scan_step_n,
+                          f"must be between {RESOLUTION_N:g} and {SEARCH_LIMIT_N:g} N")
     started = time.perf_counter()
-    # each side: lo withstood, hi not withstood (magnitudes)
-    sides = {-1: [0.0, SEARCH_LIMIT_N], 1: [0.0, SEARCH_LIMIT_N]}
+    sides = [_Side(-1, scan_step_n), _Side(1, scan_step_n)]
     runs: list[dict[str, Any]] = []
-    rounds = 1
-    while (SEARCH_LIMIT_N / 2**rounds) > RESOLUTION_N:
-        rounds += 1
-    total = 2 * (rounds + 1)
     label = f"{spec.robot} {spec.controller} {spec.axis}"
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        # first check the search limits themselves
-        limits = list(pool.map(_job, [(spec, -SEARCH_LIMIT_N), (spec, SEARCH_LIMIT_N)]))
-        for sign, ok in zip((-1, 1), limits):
-            runs.append({"force_n": sign * SEARCH_LIMIT_N, "withstood": ok})
-            if ok:
-                sides[sign] = [SEARCH_LIMIT_N, SEARCH_LIMIT_N]
-        done = 2
-        if progress:
-            _progress(done, total, started, label)
-        while any(hi - lo > RESOLUTION_N for lo, hi in sides.values()):
-            active = [s for s, (lo, hi) in sides.items() if hi - lo > RESOLUTION_N]
-            mids = {s: 0.5 * (sides[s][0] + sides[s][1]) for s in active}
-            outcomes = list(pool.map(_job, [(spec, s * mids[s]) for s in active]))
-            for s, ok in zip(active, outcomes):
-                runs.append({"force_n": s * mids[s], "withstood": ok})
-                if ok:
-                    sides[s][0] = mids[s]
-                else:
-                    sides[s][1] = mids[s]
-            done += len(active)
+    pool = ProcessPoolExecutor(max_workers=workers) if judge is None else None
+    try:
+        while not all(side.done for side in sides):  # pool is None only with a judge
+            active = [side for side in sides if not side.done]
+            forces = [side.next_force() for side in active]
+            if judge is not None:
+                outcomes = [bool(judge(f)) for f in forces]
+            else:
+                assert pool is not None
+                outcomes = list(pool.map(_job, [(spec, f) for f in forces]))
+            for side, force, ok in zip(active, forces, outcomes):
+                side.record(force, ok)
+                runs.append({"force_n": force, "withstood": ok})
             if progress:
-                _progress(min(done, total), total, started, label)
+                _progress(len(runs), started, label)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     if progress:
         sys.stderr.write("\n")
     return {
         "spec": asdict(spec),
-        "interval_n": [-sides[-1][0], sides[1][0]],
+        "interval_n": [-sides[0].lo, sides[1].lo],
         "resolution_n": RESOLUTION_N,
         "search_limit_n": SEARCH_LIMIT_N,
+        "scan_step_n": scan_step_n,
         "runs": runs,
         "wall_time_s": time.perf_counter() - started,
     }
@@ -150,7 +198,8 @@ SECTIONS: dict[str, dict[str, Any]] = {
 
 def reproduce(section: str, overrides: dict[str, object] | None = None,
               workers: int = 2, push_time_s: float | None = None,
-              require_recovery: bool = False) -> dict[str, Any]:
+              require_recovery: bool = False,
+              scan_step_n: float | None = None) -> dict[str, Any]:
     """Sweep every controller and axis of a section of the paper; rows beside the paper's."""
     setup = dict(SECTIONS[section])
     if push_time_s is not None:
@@ -161,14 +210,14 @@ def reproduce(section: str, overrides: dict[str, object] | None = None,
             spec = SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
                              setup["footprint_m"], tuple(sorted((overrides or {}).items())),
                              require_recovery)
-            result = sweep(spec, workers=workers)
+            result = sweep(spec, workers=workers, scan_step_n=scan_step_n)
             paper = PAPER_RANGES.get((section, controller, axis))
             rows.append({"controller": controller, "axis": axis,
                          "interval_n": result["interval_n"], "paper_n": paper,
                          "runs": len(result["runs"]), "wall_time_s": result["wall_time_s"]})
     return {"section": section, "overrides": dict(overrides or {}), "rows": rows,
             "push_time_s": setup["push_time_s"], "footprint_m": setup["footprint_m"],
-            "require_recovery": require_recovery,
+            "require_recovery": require_recovery, "scan_step_n": scan_step_n,
             "ratios": _ratios(rows, setup["controllers"])}
 
 
@@ -190,7 +239,10 @@ def _ratios(rows: list[dict[str, Any]], controllers: tuple[str, ...]) -> dict[st
 
 def format_reproduction(report: dict[str, Any]) -> str:
     """The comparison table of a reproduction."""
-    lines = [f"Sect. {report['section']} push ranges (bisection to 1 N), push at "
+    scan = report.get("scan_step_n")
+    method = (f"scan up from 0 N in {scan:g} N steps, then bisection to 1 N" if scan
+              else "bisection to 1 N in [0, 1000] N")
+    lines = [f"Sect. {report['section']} push ranges ({method}), push at "
              f"{report['push_time_s']:g} s for 0.1 s"
              + (f", d_z = {report['footprint_m']:g} m" if report["footprint_m"] else "")
              + (", withstood = no failure and back to the commanded velocity"

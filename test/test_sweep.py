@@ -4,7 +4,64 @@ from __future__ import annotations
 
 import pytest
 
-from ismpc_ros.sweep import SweepSpec, recovered, withstands
+from ismpc_ros.core.errors import ConfigError
+from ismpc_ros.sweep import RESOLUTION_N, SEARCH_LIMIT_N, SweepSpec, recovered, sweep, withstands
+
+SPEC = SweepSpec("hrp4", "ismpc-sta", "x")
+
+
+def search(judge, scan=None):
+    return sweep(SPEC, progress=False, scan_step_n=scan, judge=judge)
+
+
+def check_edges(result, judge):
+    """Each side's bound is withstood, and a force 1 N farther out was seen failing."""
+    runs = {r["force_n"]: r["withstood"] for r in result["runs"]}
+    assert all(judge(f) == ok for f, ok in runs.items())
+    for bound, sign in zip(result["interval_n"], (-1, 1)):
+        assert bound == 0.0 or runs[bound] is True
+        if abs(bound) < SEARCH_LIMIT_N:
+            beyond = [f for f, ok in runs.items()
+                      if not ok and 0.0 < sign * f - abs(bound) <= RESOLUTION_N + 1e-9]
+            assert beyond, (bound, sorted(runs))
+
+
+def test_bisection_finds_the_edges_of_an_interval_to_1_n():
+    def judge(f):
+        return -123.4 <= f <= 287.6
+
+    for scan in (None, 10.0):
+        result = search(judge, scan)
+        lo, hi = result["interval_n"]
+        assert -123.4 <= lo <= -123.4 + RESOLUTION_N
+        assert 287.6 - RESOLUTION_N <= hi <= 287.6
+        check_edges(result, judge)
+
+
+def test_the_scan_stops_at_the_first_failure_where_bisection_may_not():
+    # withstood up to 200 N, then again in [480, 600] N (a hole, as STA's landings between
+    # ticks make): bisection from [0, 1000] lands in the far piece, the scan does not
+    def judge(f):
+        return abs(f) <= 200.0 or 480.0 <= f <= 600.0
+
+    bisected = search(judge)
+    assert 599.0 <= bisected["interval_n"][1] <= 600.0
+    scanned = search(judge, 25.0)
+    assert 199.0 <= scanned["interval_n"][1] <= 200.0
+    assert -200.0 <= scanned["interval_n"][0] <= -199.0
+    check_edges(scanned, judge)
+    assert scanned["scan_step_n"] == 25.0
+
+
+def test_a_controller_that_withstands_everything_reaches_the_search_limit():
+    for scan in (None, 250.0):
+        result = search(lambda f: True, scan)
+        assert result["interval_n"] == [-SEARCH_LIMIT_N, SEARCH_LIMIT_N]
+
+
+def test_a_scan_step_outside_the_resolution_and_limit_is_refused():
+    with pytest.raises(ConfigError, match="'scan'"):
+        search(lambda f: True, 0.5)
 
 
 def walk(velocity, seconds=3.0, delta=0.01):
