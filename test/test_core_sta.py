@@ -26,8 +26,11 @@ from factories import (
     robot_config,
     schedule_of,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import linprog
 
+from ismpc_ros.core import sta as sta_module
 from ismpc_ros.core.feasibility import conservative_estimate, feasibility_coefficients
 from ismpc_ros.core.footsteps import LEFT, RIGHT, FootstepPlan
 from ismpc_ros.core.ismpc import IsMpc
@@ -745,3 +748,33 @@ def test_adapted_next_step_against_quadrature_and_qp_mpc(run):
             assert np.any(margins_left(bounds, xu) < eps_of(cfg) - 1e-9), (where, nearer)
         recovered += 1
     assert recovered >= 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(min_value=2, max_value=60), st.data())
+def test_coarse_to_fine_search_matches_a_full_scan(size, data):
+    # violations monotone between coarse values (piecewise linear with knots there): the
+    # coarse-to-fine search returns what scanning every grid value returns
+    grid = [0.2 + 0.01 * i for i in range(size)]
+    target = grid[data.draw(st.integers(0, size - 1))]
+    knots = sorted({0, size - 1, grid.index(target),
+                    *range(0, size - 1, sta_module.FOLLOWING_STEP_COARSE)})
+    values = data.draw(st.lists(st.floats(-1.0, 1.0), min_size=len(knots),
+                                max_size=len(knots)))
+    table = np.interp(range(size), knots, values)
+    calls = []
+
+    def violation(d):
+        calls.append(d)
+        return float(table[grid.index(d)])
+
+    got, recovers = sta_module._nearest_feasible(grid, target, violation)
+    feasible = [d for d in grid if table[grid.index(d)] <= 0.0]
+    assert recovers == bool(feasible)
+    if feasible:
+        want = min(feasible, key=lambda d: (abs(d - target), d))
+        assert abs(got - target) == pytest.approx(abs(want - target), abs=1e-12)
+        assert table[grid.index(got)] <= 0.0
+    else:
+        assert table[grid.index(got)] == pytest.approx(table.min(), abs=1e-12)
+    assert len(set(calls)) == len(calls)  # each value evaluated once

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,8 +34,10 @@ STATUS_TIMING = "timing_infeasible"  # the timing limits alone leave no interval
 STATUS_DISABLED = "disabled"  # monitoring only (STA off)
 STATUS_NO_STEP = "no_step"  # no candidate footstep to time
 
-#: resolution of the search over the next step's duration in the Sect. V-C rule [s]
+#: resolution of the search over the next step's duration in the Sect. V-C rule [s], and the
+#: stride of its first, coarse pass (in grid values)
 FOLLOWING_STEP_GRID_S = 0.01
+FOLLOWING_STEP_COARSE = 5
 
 
 @dataclass(frozen=True)
@@ -264,11 +266,44 @@ class StepTimingAdapter:
                 if d - timing(d)[1] >= swing_s]
         if not grid:
             return None
-        grid.append(min(max(candidate, grid[0]), longest))
-        grid.sort(key=lambda d: abs(d - candidate))
-        scored = [(violation(d), d) for d in grid]
-        feasible = [d for v, d in scored if v <= 0.0]
-        best = feasible[0] if feasible else min(scored)[1]
+        kept = min(max(candidate, grid[0]), longest)
+        grid = sorted({*grid, kept})
+        best, recovers = _nearest_feasible(grid, kept, violation)
         if abs(best - candidate) < 1e-9 and abs(timing(best)[1] - share * candidate) < 1e-9:
             return None
-        return FollowingStep(*timing(best), bool(feasible))
+        return FollowingStep(*timing(best), recovers)
+
+
+def _nearest_feasible(grid: list[float], target: float,
+                      violation: Callable[[float], float]) -> tuple[float, bool]:
+    """The grid value nearest `target` with violation <= 0, or the least violating one.
+
+    Coarse to fine, to evaluate the bounds a dozen times instead of fifty: every
+    FOLLOWING_STEP_COARSE-th value (and both ends and the target) first, then, nearest the target
+    first, the values inside coarse intervals with a feasible end that a full scan would prefer
+    (or, when no coarse value is feasible, the values around the least violating one). Exact
+    when the violation is monotone between coarse values.
+    """
+    scores: dict[int, float] = {}
+
+    def score(i: int) -> float:
+        if i not in scores:
+            scores[i] = violation(grid[i])
+        return scores[i]
+
+    last = len(grid) - 1
+    coarse = sorted({0, last, grid.index(target), *range(0, last, FOLLOWING_STEP_COARSE)})
+    feasible = [i for i in coarse if score(i) <= 0.0]
+    if not feasible:
+        best = min(coarse, key=score)
+        around = range(max(best - FOLLOWING_STEP_COARSE + 1, 0),
+                       min(best + FOLLOWING_STEP_COARSE, last + 1))
+        return grid[min(around, key=score)], False
+    best = min(feasible, key=lambda i: abs(grid[i] - target))
+    reach = abs(grid[best] - target)
+    inside = [i for a, b in zip(coarse, coarse[1:]) if a in feasible or b in feasible
+              for i in range(a + 1, b) if abs(grid[i] - target) < reach]
+    for i in sorted(inside, key=lambda i: abs(grid[i] - target)):
+        if score(i) <= 0.0:
+            return grid[i], True
+    return grid[best], True
