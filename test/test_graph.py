@@ -63,6 +63,34 @@ def test_graph_reproduces_the_core_simulation_of_the_va_push_with_sta(tmp_path):
     assert analysis["diagnostics"]["ismpc_ros: lip_plant_node"]["fell"] == "no"
 
 
+def test_graph_carries_the_next_step_the_sect_5c_rule_re_times(tmp_path):
+    # V-B's footprint and a 250 N forward push: STA lands at once and re-times the next step
+    # (sta_node), the footstep plan node applies both to its schedule, and the walk goes on
+    # exactly as the core's
+    footprint = {"footprint_x_m": 0.01, "footprint_y_m": 0.01}
+    push = (250.0, 0.0, 3.2, 0.1)
+    result, analysis = graph(tmp_path, robot="hrp4", duration_s=4.5, push=push,
+                             extra_parameters=footprint)
+    ticks = analysis["ticks"]
+    assert len(ticks) == 450, result["counts"]
+    config = load_robot("hrp4", footprint)
+    core = run_controller("ismpc-sta", config, 4.5, push=Push(push[:2], 3.2, 0.1))
+    assert not core.fell
+    rule = [t for t in core.ticks if "sta_following_step_s" in t]
+    assert rule and rule[0]["sta_following_step_recovers"]
+    by_t = {round(t["t"], 6): t for t in core.ticks}
+    for tick in ticks:
+        ref = by_t[round(tick["t"], 6)]
+        np.testing.assert_allclose(tick["com"], ref["com"], atol=1e-6)
+        assert tick["adapted_next_landing_s"] == pytest.approx(ref["adapted_next_landing_s"],
+                                                               abs=1e-6)
+    # the footsteps stood on, with their touch-down times: the re-timed step lands when the
+    # core's does
+    assert [entry[0] for entry in landings(ticks)] == pytest.approx(
+        [entry[0] for entry in landings(core.ticks)], abs=1e-6)
+    assert analysis["diagnostics"]["ismpc_ros: lip_plant_node"]["fell"] == "no"
+
+
 def test_graph_without_sta_fails_where_the_core_fails(tmp_path):
     result, analysis = graph(tmp_path, robot="hrp4", duration_s=3.0, push=V_A_PUSH, sta=False)
     config = load_robot("hrp4")

@@ -154,7 +154,7 @@ class ClosedLoop:
                                   backend)
         self.mpc = self.gait.mpc
         self.timing_adapter = timing_adapter
-        self.state = feasible_start(config, self.schedule.window(0.0))
+        self.state = initial_state(config, velocity_mps, first_support_side)
         self.tick = 0
 
     @property
@@ -248,6 +248,18 @@ def feasible_start(config: RobotConfig, plan: FootstepPlan,
         if not lo + margin_m <= 0.0 <= hi - margin_m:
             state[axis, 0] = state[axis, 2] = 0.5 * (lo + hi)
     return state
+
+
+def initial_state(config: RobotConfig, velocity_mps: tuple[float, float] | None = None,
+                  first_support_side: int = RIGHT) -> np.ndarray:
+    """LIP state (2, 3) a walk from rest starts in: feasible_start on the standing plan.
+
+    The plant (core loop or lip_plant_node) and the controller then agree on t = 0 for every
+    footprint, including the point-like feet of Sect. V-B.
+    """
+    schedule = GaitSchedule.standing_start(config, VelocityFootstepGenerator(config, velocity_mps),
+                                           first_support_side=first_support_side)
+    return feasible_start(config, schedule.window(0.0))
 
 
 def standing_feet(schedule: GaitSchedule) -> dict[int, np.ndarray]:

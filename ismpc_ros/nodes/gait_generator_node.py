@@ -23,7 +23,7 @@ from ismpc_ros.core.footsteps import LEFT, RIGHT
 from ismpc_ros.core.gait import GaitSchedule
 from ismpc_ros.core.gait_generator import GaitGenerator
 from ismpc_ros.core.lip import LipModel
-from ismpc_ros.core.simulation import standing_feet
+from ismpc_ros.core.simulation import initial_state, standing_feet
 from msg_adapters.cdr import encode_path
 from msg_adapters.outputs import (
     chosen_footsteps_to_cdr,
@@ -58,7 +58,8 @@ class GaitGeneratorNode(Node):
         start = GaitSchedule.standing_start(self.config, first_support_side=RIGHT)
         self.gait = GaitGenerator(self.config, standing_feet(start), RIGHT)
         self.lip = LipModel(self.config.eta, self.config.mass_kg)
-        self.zmp = np.zeros(2)  # the controller's ZMP, integrated from its commands
+        # the controller's ZMP, integrated from its commands; it starts where the plant's does
+        self.zmp = initial_state(self.config)[:, 2].copy()
         self.delta_ns = seconds_to_ns(self.config.sampling_time_s)
         self.inputs = CycleInputs(("plan", "state"))
         self.timer = CycleTimer(self.config.sampling_time_s)

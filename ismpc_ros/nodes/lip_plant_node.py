@@ -28,7 +28,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ismpc_ros.core.errors import IsmpcError
 from ismpc_ros.core.lip import LipModel
-from ismpc_ros.core.simulation import divergence
+from ismpc_ros.core.simulation import divergence, initial_state
 from msg_adapters.outputs import diagnostics
 from msg_adapters.references import cdr_to_reference
 from msg_adapters.stamps import ns_to_time, seconds_to_ns, serialized_stamp_ns
@@ -62,7 +62,8 @@ class LipPlantNode(Node):
         self.duration_ns = seconds_to_ns(float(self.get_parameter("duration_s").value))
         self.delta_ns = seconds_to_ns(self.config.sampling_time_s)
         self.lip = LipModel(self.config.eta, self.config.mass_kg)
-        self.state = np.zeros((2, 3))
+        # at rest where the controller's walk starts (off the midpoint only for tiny feet)
+        self.state = initial_state(self.config)
         self.t_ns = 0
         self.finished = False
         self.fell: str | None = None
