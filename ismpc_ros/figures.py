@@ -2,8 +2,9 @@
 
 Fig. 4: bounds of F and F_est over two steps. Fig. 6: F_est and (x_u, y_u) at the end of the
 Sect. V-A push, with and without step timing adaptation. Fig. 7: the V-B lateral push, IS-MPC
-with STA against the DCM method. The bridge: NAO's leg joint commands over a pushed walk and the
-FK error of each against its reference.
+with STA against the DCM method. The Sect. V-C rule: a forward push that landing at once cannot
+absorb, with and without re-timing the next step. The bridge: NAO's leg joint commands over a
+pushed walk and the FK error of each against its reference.
 """
 
 from __future__ import annotations
@@ -126,7 +127,8 @@ def draw_all(out_dir: str | Path) -> list[Path]:
     """Draw every figure into out_dir."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [figure_4(out), figure_6(out), figure_7(out), figure_nao_bridge(out)]
+    return [figure_4(out), figure_6(out), figure_7(out), figure_next_step_rule(out),
+            figure_nao_bridge(out)]
 
 
 def figure_nao_bridge(out: Path) -> Path:
@@ -170,6 +172,59 @@ def figure_7(out: Path) -> Path:
         ax.set_ylabel("y [m]")
         ax.legend(fontsize=8, loc="upper left")
     path = out / "fig7_lateral_push_vs_dcm.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_next_step_rule(out: Path) -> Path:
+    """Sect. V-C: land at once, with and without re-timing the next step (V-B footprint)."""
+    from .controllers import with_footprint
+
+    base = with_footprint(load_robot("hrp4"), 0.01)
+    push = Push((250.0, 0.0), 3.2, 0.1)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True, constrained_layout=True)
+    for column, adapt in enumerate((False, True)):
+        config = base.replace(sta_adapt_next_step=adapt)
+        loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))
+        ticks = []
+        while loop.time_s < 4.2:
+            record = loop.step(push)
+            ticks.append(record)
+            if "fell" in record:
+                break
+        shown = [r for r in ticks if r["t"] >= 3.1 and "xu_min" in r]
+        t = [r["t"] for r in shown]
+        landings = [r["t"] for r in ticks if "landed" in r and r["t"] >= 3.1]
+        rule = [r for r in shown if "sta_following_step_s" in r]
+        for row, axis in enumerate(("x", "y")):
+            ax = axes[row, column]
+            ax.axvspan(push.start_s, push.end_s, color="magenta", alpha=0.12, lw=0)
+            ax.plot(t, [r[f"{axis}_u"] for r in shown], color="black", lw=1.4,
+                    label=f"{axis}_u")
+            ax.plot(t, [r[f"{axis}u_min"] for r in shown], color="tab:blue", lw=1.0,
+                    label=f"{axis}_u^min (F_est)")
+            ax.plot(t, [r[f"{axis}u_max"] for r in shown], color="tab:red", lw=1.0,
+                    label=f"{axis}_u^max (F_est)")
+            for landing in landings:
+                ax.axvline(landing, color="gray", lw=0.8, ls=":")
+            for r in rule[:1]:
+                ax.axvline(r["t"], color="tab:green", lw=1.2, ls="--",
+                           label="landing at once" + (", next step re-timed" if adapt else ""))
+            ax.set_ylabel(f"{axis} [m]")
+            if row == 1:
+                ax.set_xlabel("t [s] (magenta: push; dotted: touch-downs)")
+            ax.legend(fontsize=7, loc="upper left")
+        status = (f"FELL at {ticks[-1]['t']:.2f} s ({ticks[-1]['fell']})" if "fell" in ticks[-1]
+                  else "walks on")
+        nexts = ", ".join(f"{r['t']:.2f} s: next step {r['sta_following_step_s'][0]:.2f} s"
+                          for r in rule[:2])
+        axes[0, column].set_title(
+            ("with" if adapt else "without") + " re-timing the next step: " + status
+            + (f"\n({nexts})" if adapt and nexts else ""), fontsize=9)
+    fig.suptitle("Sect. V-C rule, HRP-4 with d_z = 0.01 m, (250, 0) N push at 3.2 s for 0.1 s",
+                 fontsize=10)
+    path = out / "fig_next_step_rule.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -123,5 +123,9 @@ def test_bench_report_has_every_figure():
         assert row["ticks"] >= 1000 and row["failures"] == 0
         for part in ("build", "solve", "total"):
             assert 0 < row[part]["median_us"] <= row[part]["p99_us"] <= row[part]["max_us"]
+    rule = report["sta"]["nao"]["next_step_rule"]
+    assert rule["runs"] > 0  # the 16 N push makes QP-STA infeasible, so the search runs
+    assert 0 < rule["search"]["median_us"] <= rule["search"]["p99_us"]
     text = format_report(report)
     assert "package backend: daqp" in text and "quadprog" in text
+    assert "Sect. V-C next-step search, nao" in text
