@@ -61,24 +61,30 @@ def bench_ismpc(config: RobotConfig, backend: str, num_ticks: int) -> dict[str, 
 def bench_sta(config: RobotConfig, num_ticks: int) -> dict[str, Any]:
     """QP-STA per tick: the exact 1-D solve alone, and set-up (F_est, timing) plus solve.
 
+    Ticks where QP-STA was infeasible and the Sect. V-C search ran count in the solve figures
+    but not in set-up + solve; the search has its own benchmark (bench_next_step_rule).
+
     The walk is pushed as in Sect. V-A (97.5, -136.5) N at 2.7 s for 0.1 s, so that the
     adaptation acts on some ticks; a fresh walk starts whenever one ends.
     """
     push = Push((97.5, -136.5), 2.7, 0.1)
     solve: list[float] = []
     total: list[float] = []
-    adapted = 0
+    adapted = searched = 0
     loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))
     while len(solve) < num_ticks:
         record = loop.step(push)
         if "sta_solve_time_s" in record:
             solve.append(record["sta_solve_time_s"])
-            total.append(record["sta_time_s"])
+            if "sta_following_step_time_s" in record:
+                searched += 1  # timed on its own: bench_next_step_rule
+            else:
+                total.append(record["sta_time_s"])
             adapted += record["sta_status"] not in ("nominal", "disabled")
         if "fell" in record or loop.time_s > 8.0:
             loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))
-    return {"ticks": len(solve), "adapted_ticks": adapted, "solve": _stats_us(solve),
-            "setup_and_solve": _stats_us(total)}
+    return {"ticks": len(solve), "adapted_ticks": adapted, "searched_ticks": searched,
+            "solve": _stats_us(solve), "setup_and_solve": _stats_us(total)}
 
 
 #: pushes after which QP-STA has no feasible timing, so the next-step rule of Sect. V-C runs
@@ -160,7 +166,8 @@ def format_report(report: dict[str, Any]) -> str:
     for robot, entry in report.get("sta", {}).items():
         lines.append(
             f"QP-STA per tick, {robot} ({entry['ticks']} ticks, {entry['adapted_ticks']} "
-            f"adapted): solve med {entry['solve']['median_us']:.1f} us, p99 "
+            f"adapted, {entry.get('searched_ticks', 0)} with the next-step search, not in "
+            f"set-up + solve): solve med {entry['solve']['median_us']:.1f} us, p99 "
             f"{entry['solve']['p99_us']:.1f} us; set-up + solve med "
             f"{entry['setup_and_solve']['median_us']:.1f} us, p99 "
             f"{entry['setup_and_solve']['p99_us']:.1f} us")

@@ -57,7 +57,8 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     sw.add_argument("--scan", type=float, metavar="STEP",
                     help="scan up from 0 N in STEP newtons before bisecting: the interval "
-                    "withstood up to the first failure met (default: bisect [0, 1000] N)")
+                    "withstood up to the first failure the scan meets (holes narrower than STEP "
+                    "can slip through; default: bisect [0, 1000] N)")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a parameter of the params file (repeatable)")
     sw.add_argument("--json", metavar="OUT", help="write the interval and every run as JSON")

@@ -20,7 +20,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from .core.feasibility import conservative_estimate, feasibility_coefficients  # noqa: E402
 from .core.simulation import ClosedLoop, Push  # noqa: E402
-from .core.sta import StepTimingAdapter  # noqa: E402
+from .core.sta import STATUS_STEP_EARLY, StepTimingAdapter  # noqa: E402
 from .robots import load_robot  # noqa: E402
 
 PUSH = Push((97.5, -136.5), 2.7, 0.1)
@@ -196,7 +196,7 @@ def figure_next_step_rule(out: Path) -> Path:
         shown = [r for r in ticks if r["t"] >= 3.1 and "xu_min" in r]
         t = [r["t"] for r in shown]
         landings = [r["t"] for r in ticks if "landed" in r and r["t"] >= 3.1]
-        rule = [r for r in shown if "sta_following_step_s" in r]
+        rule = [r for r in shown if r["sta_status"] == STATUS_STEP_EARLY]
         for row, axis in enumerate(("x", "y")):
             ax = axes[row, column]
             ax.axvspan(push.start_s, push.end_s, color="magenta", alpha=0.12, lw=0)
@@ -217,8 +217,9 @@ def figure_next_step_rule(out: Path) -> Path:
             ax.legend(fontsize=7, loc="upper left")
         status = (f"FELL at {ticks[-1]['t']:.2f} s ({ticks[-1]['fell']})" if "fell" in ticks[-1]
                   else "walks on")
+        retimed = [r for r in shown if "sta_following_step_s" in r]
         nexts = ", ".join(f"{r['t']:.2f} s: next step {r['sta_following_step_s'][0]:.2f} s"
-                          for r in rule[:2])
+                          for r in retimed[:2])
         axes[0, column].set_title(
             ("with" if adapt else "without") + " re-timing the next step: " + status
             + (f"\n({nexts})" if adapt and nexts else ""), fontsize=9)

@@ -3,8 +3,8 @@
 A push of force F along the axis, applied at `push_time_s` for `push_duration_s`, is withstood
 when the run, lasting at least 5 s after the push, does not fail. The interval [F_min, F_max]
 around 0 is found by bisection to 1 N on each side (optionally after scanning up from 0 N, so
-that it is the interval withstood up to the first failure); the two sides are searched in
-parallel, one process per core, with progress on stderr.
+that it is the interval withstood up to the first failure the scan meets); the two sides are
+searched in parallel, one process per core, with progress on stderr.
 """
 
 from __future__ import annotations
@@ -85,7 +85,8 @@ class _Side:
     Without a scan step the side is bisected in [0, SEARCH_LIMIT_N] at once (after checking the
     limit itself). With one, magnitudes step, 2 step, ... are tried until the first failure, and
     only then is [last withstood, first failure] bisected: the interval found is then the one
-    withstood from 0 N up to the first failure the scan meets.
+    withstood from 0 N up to the first failure the scan meets (a hole narrower than the step
+    may lie between two scanned forces and go unseen).
     """
 
     def __init__(self, sign: int, scan_step_n: float | None) -> None:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from ismpc_ros.core.candidate_generator import CandidateFootstep, VelocityFootstepGenerator
 from ismpc_ros.core.errors import PlanError
-from ismpc_ros.core.footsteps import LEFT, RIGHT, FootstepPlan, make_plan
+from ismpc_ros.core.footsteps import LEFT, RIGHT, FootstepPlan, make_plan, timing_adaptation
 from ismpc_ros.core.gait import GaitSchedule
 
 BUDGET = settings(max_examples=50, deadline=None, derandomize=True)
@@ -356,3 +356,47 @@ def test_set_candidates_rejects_non_increasing_timestamps():
     assert schedule.upcoming == tuple(good)
     with pytest.raises(PlanError):
         schedule.set_candidates([good[1], good[0]], keep_next=False)
+
+
+def in_nanoseconds(plan: FootstepPlan) -> FootstepPlan:
+    """The plan as a message carries it: timestamps rounded to whole nanoseconds."""
+    return FootstepPlan(plan.positions_in_world, plan.sides,
+                        np.round(plan.landing_times_s * 1e9) * 1e-9,
+                        np.round(plan.ds_end_times_s * 1e9) * 1e-9)
+
+
+def test_timing_adaptation_reads_what_sta_changed_in_the_plan_it_was_sent():
+    cfg, schedule = walking_schedule()
+    sent = schedule.window(0.3)
+    assert timing_adaptation(sent, in_nanoseconds(sent)) == (None, None)
+    moved = in_nanoseconds(sent.retimed(sent.next_landing_time_s - 0.1, False))
+    landing, following = timing_adaptation(sent, moved)
+    assert landing == pytest.approx(sent.next_landing_time_s - 0.1, abs=1e-9)
+    assert following is None
+    both = in_nanoseconds(sent.retimed(sent.next_landing_time_s - 0.1, False, (0.3, 0.12)))
+    landing, following = timing_adaptation(sent, both)
+    assert landing == pytest.approx(sent.next_landing_time_s - 0.1, abs=1e-9)
+    assert following == pytest.approx((0.3, 0.12), abs=1e-9)
+    only_next = in_nanoseconds(sent.retimed(sent.next_landing_time_s, False, (0.3, 0.12)))
+    assert timing_adaptation(sent, only_next)[0] is None
+    assert timing_adaptation(sent, only_next)[1] == pytest.approx((0.3, 0.12), abs=1e-9)
+
+
+def test_a_plan_received_between_two_cycles_keeps_its_timing_when_sta_changed_nothing():
+    # cycle k-1 sends the window; before STA's answer comes back, an external plan replaces the
+    # candidates after the current target with 0.6 s steps. STA sent the window back unchanged:
+    # nothing is applied, so the external timing survives
+    cfg, schedule = walking_schedule()
+    sent = schedule.window(0.3)
+    first = schedule.upcoming[0]
+    external = [CandidateFootstep(first.x_m + 0.1 * k, first.y_m * (-1) ** k,
+                                  first.side * (-1) ** k,
+                                  first.landing_time_s + 0.6 * k,
+                                  first.landing_time_s + 0.6 * k + 0.2) for k in range(1, 5)]
+    schedule.set_candidates(external, keep_next=True)
+    before = schedule.window(0.3).landing_times_s.copy()
+    landing, following = timing_adaptation(sent, in_nanoseconds(sent))
+    assert (landing, following) == (None, None)
+    np.testing.assert_allclose(np.diff(before[2:6]), 0.6, atol=1e-12)
+    # the old comparison, with the schedule as it is now, would have seen a re-timed step
+    assert in_nanoseconds(sent).following_step_s != schedule.window(0.3).following_step_s

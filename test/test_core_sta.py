@@ -711,15 +711,17 @@ def test_adapted_next_step_against_quadrature_and_qp_mpc(run):
         where = f"{cfg.robot_name} t = {tick.t_s:.2f} {tick.decision.status}"
         duration, double_support = tick.decision.following_step_s
         landing = tick.plan.landing_times_s
-        share = (tick.plan.ds_end_times_s[2] - landing[2]) / (landing[3] - landing[2])
+        share = cfg.double_support_duration_s / cfg.step_duration_s  # the gait's nu
         target = np.asarray(tick.context.previous_target_in_world)[:2]
         transfer = np.max(np.abs(target - tick.plan.positions_in_world[1]))
         assert tick.decision.status in (STATUS_STEP_EARLY, STATUS_LEAST_VIOLATION,
                                         STATUS_TIMING), where
         assert cfg.step_duration_min_s - 1e-9 <= duration <= cfg.step_duration_max_s + 1e-9
-        # the double support keeps its share, and lets the ZMP move at v_z_max at most
+        # the double support is the gait's share, long enough for the ZMP at v_z_max, and the
+        # single support lasts at least one tick
         assert double_support == pytest.approx(
-            min(max(share * duration, transfer / cfg.zmp_velocity_max_mps), duration), abs=1e-9)
+            max(share * duration, transfer / cfg.zmp_velocity_max_mps), abs=1e-9)
+        assert duration - double_support >= cfg.sampling_time_s - 1e-9
         if cfg.sta_swing_time_bound:
             travel = np.max(np.abs(tick.plan.positions_in_world[3]
                                    - tick.plan.positions_in_world[1]))
@@ -740,8 +742,10 @@ def test_adapted_next_step_against_quadrature_and_qp_mpc(run):
         for nearer in np.arange(cfg.step_duration_min_s, cfg.step_duration_max_s + 1e-9, 0.01):
             if abs(nearer - candidate) >= abs(duration - candidate) - 1e-9:
                 continue
-            ds = min(max(share * nearer, transfer / cfg.zmp_velocity_max_mps), nearer)
-            if cfg.sta_swing_time_bound and nearer - ds < travel / cfg.swing_velocity_max_mps:
+            ds = max(share * nearer, transfer / cfg.zmp_velocity_max_mps)
+            if nearer - ds < cfg.sampling_time_s - 1e-9 or (
+                    cfg.sta_swing_time_bound
+                    and nearer - ds < travel / cfg.swing_velocity_max_mps - 1e-9):
                 continue
             other = with_following_step(cfg, tick, nearer, ds)
             bounds = feasibility_bounds_quadrature(cfg, tick.t_s, *plan_arrays(other))

@@ -156,3 +156,13 @@ def test_land_puts_the_foot_down():
     foot.land(np.array([0.21, 0.09]))
     np.testing.assert_array_equal(foot.position, [0.21, 0.09, 0.0])
     np.testing.assert_array_equal(foot.velocity, [0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("max_speed", [None, 1.0])
+def test_a_single_support_too_short_to_swing_in_puts_the_foot_on_its_target(max_speed):
+    # a re-timed step whose double support fills it (lift-off = landing, between two ticks)
+    foot = SwingFoot(np.array([0.0, -0.1, 0.0]), LIFT, max_speed)
+    target = np.array([0.2, -0.12])
+    foot.advance(0.0, 0.01, liftoff_time_s=0.005, landing_time_s=0.005, target_xy=target)
+    assert np.all(np.isfinite(foot.position)) and np.all(np.isfinite(foot.velocity))
+    np.testing.assert_allclose(foot.position, [0.2, -0.12, 0.0])

@@ -53,6 +53,15 @@ def test_the_scan_stops_at_the_first_failure_where_bisection_may_not():
     assert scanned["scan_step_n"] == 25.0
 
 
+def test_a_hole_narrower_than_the_scan_step_can_go_unseen():
+    # the documented limit of --scan: 202 and 203 N fail, but the 5 N grid steps over them
+    def judge(f):
+        return abs(f) <= 201.0 or 204.0 <= abs(f) <= 240.0
+
+    assert search(judge, 5.0)["interval_n"][1] == pytest.approx(240.0, abs=RESOLUTION_N)
+    assert search(judge, 1.0)["interval_n"][1] == pytest.approx(201.0, abs=RESOLUTION_N)
+
+
 def test_a_controller_that_withstands_everything_reaches_the_search_limit():
     for scan in (None, 250.0):
         result = search(lambda f: True, scan)

@@ -134,6 +134,26 @@ class FootstepPlan:
         return self.positions_in_world[0] + sigma @ steps
 
 
+def timing_adaptation(
+    sent: FootstepPlan, adapted: FootstepPlan, tolerance_s: float = 1e-6
+) -> tuple[float | None, tuple[float, float] | None]:
+    """What STA changed in the plan it was sent: (new t_s^1, new (T_s, T_ds) of the next step).
+
+    Each is None when STA kept it (within tolerance_s, which absorbs the nanosecond stamps of
+    the messages). Comparing with the plan sent, not with whatever the schedule holds now,
+    keeps a footstep plan received in between from being overwritten by the old timing.
+    """
+    landing = None
+    if abs(adapted.next_landing_time_s - sent.next_landing_time_s) > tolerance_s:
+        landing = adapted.next_landing_time_s
+    following = adapted.following_step_s
+    before = sent.following_step_s
+    if following is None or (before is not None and max(
+            abs(a - b) for a, b in zip(following, before)) <= tolerance_s):
+        following = None
+    return landing, following
+
+
 def ramp_weights(t_s: np.ndarray, start_s: np.ndarray, end_s: np.ndarray) -> np.ndarray:
     """The piecewise-linear sigmoid sigma(t, t_i, t_f) of eq. (2), broadcast over arrays."""
     width = np.maximum(end_s - start_s, 1e-12)

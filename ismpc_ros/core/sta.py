@@ -227,9 +227,10 @@ class StepTimingAdapter:
         When QP-STA finds no timing of the current step, the step after it is adapted: its
         duration T in [T_s_min, T_s_max] is the one closest to the candidate's whose exact
         region F holds (x_u, y_u) with the margins, or else the one with the least violation.
-        Its double support keeps its share of the step but never drops below the time the ZMP
-        needs to reach footstep j = 1 at v_z_max (the double support eps_t of QP-STA); with the
-        swing-time bound its single support also leaves the swing foot the time it needs.
+        Its double support is the candidate gait's share nu of the step, but never shorter
+        than the time the ZMP needs to reach footstep j = 1 at v_z_max (the double support eps_t
+        of QP-STA); its single support lasts at least one sampling interval and, with the
+        swing-time bound, the time the swing foot needs.
         Returns None when the candidate timing is kept.
         """
         if plan.num_candidates < 2:
@@ -238,21 +239,24 @@ class StepTimingAdapter:
         landing = plan.landing_times_s
         positions = plan.positions_in_world
         candidate = float(landing[3] - landing[2])
-        share = float(plan.ds_end_times_s[2] - landing[2]) / candidate
+        current = (candidate, float(plan.ds_end_times_s[2] - landing[2]))
+        # the candidate gait's share nu (not the plan's, which an earlier re-timing may hold)
+        share = cfg.double_support_duration_s / cfg.step_duration_s
         target = (positions[2] if context.previous_target_in_world is None
                   else np.asarray(context.previous_target_in_world[:2], dtype=float))
         transfer_s = float(np.abs(target - positions[1]).max()) / cfg.zmp_velocity_max_mps
-        swing_s = 0.0
+        swing_s = cfg.sampling_time_s  # at least one tick of single support, to swing in
         if cfg.sta_swing_time_bound:
             # the support foot swings to footstep j = 2 during the single support of the step
-            swing_s = float(np.abs(positions[3] - positions[1]).max()) / cfg.swing_velocity_max_mps
+            swing_s = max(swing_s, float(np.abs(positions[3] - positions[1]).max())
+                          / cfg.swing_velocity_max_mps)
         (xc, xv, _), (yc, yv, _) = state.tolist()
         xu, yu = xc + xv / cfg.eta, yc + yv / cfg.eta
         ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
         in_ds = context.in_double_support
 
         def timing(duration_s: float) -> tuple[float, float]:
-            return duration_s, min(max(share * duration_s, transfer_s), duration_s)
+            return duration_s, max(share * duration_s, transfer_s)
 
         def violation(duration_s: float) -> float:
             retimed = plan.retimed(landing_s, in_ds, timing(duration_s))
@@ -263,13 +267,13 @@ class StepTimingAdapter:
         longest = cfg.step_duration_max_s
         count = int(math.ceil((longest - shortest) / FOLLOWING_STEP_GRID_S)) + 1
         grid = [d for d in np.linspace(shortest, longest, count).tolist()
-                if d - timing(d)[1] >= swing_s]
+                if d - timing(d)[1] >= swing_s - 1e-12]
         if not grid:
             return None
         kept = min(max(candidate, grid[0]), longest)
         grid = sorted({*grid, kept})
         best, recovers = _nearest_feasible(grid, kept, violation)
-        if abs(best - candidate) < 1e-9 and abs(timing(best)[1] - share * candidate) < 1e-9:
+        if max(abs(a - b) for a, b in zip(timing(best), current)) < 1e-9:
             return None
         return FollowingStep(*timing(best), recovers)
 

@@ -52,7 +52,8 @@ class SwingFoot:
         start = max(t_from_s, liftoff_time_s)
         if t_to_s <= start:
             return  # still in double support: the foot stays on the ground
-        if t_from_s >= landing_time_s:
+        if t_from_s >= landing_time_s or landing_time_s - start <= 1e-9:
+            # landed, or a single support too short to swing in: the foot is on its target
             self.position[:2] = target_xy
             self.position[2] = 0.0
             self.velocity[:] = 0.0

@@ -21,7 +21,7 @@ from rclpy.node import Node
 
 from ismpc_ros.core.candidate_generator import VelocityFootstepGenerator
 from ismpc_ros.core.errors import IsmpcError
-from ismpc_ros.core.footsteps import RIGHT
+from ismpc_ros.core.footsteps import RIGHT, timing_adaptation
 from ismpc_ros.core.gait import GaitSchedule
 from msg_adapters.cdr import restamp
 from msg_adapters.outputs import diagnostics, first_chosen_footstep_cdr
@@ -142,14 +142,14 @@ class FootstepPlanNode(Node):
                 wanted = self.decoder.decode(adapted)
                 previous_t = (stamp_ns - self.delta_ns) * 1e-9
                 current = self.schedule.window(previous_t)
-                following = wanted.following_step_s
-                if following == current.following_step_s:
-                    following = None
-                if (abs(wanted.next_landing_time_s - current.next_landing_time_s) > 1e-9
-                        or following is not None):
-                    self.schedule.shift_next_landing(wanted.next_landing_time_s,
-                                                     current.is_double_support(previous_t),
-                                                     following)
+                # what STA changed in the window sent at k-1 (a plan received since keeps its
+                # own timing otherwise)
+                sent = self._plan_converted if self._plan_converted is not None else current
+                landing, following = timing_adaptation(sent, wanted)
+                if landing is not None or following is not None:
+                    self.schedule.shift_next_landing(
+                        current.next_landing_time_s if landing is None else landing,
+                        current.is_double_support(previous_t), following)
             except IsmpcError as exc:
                 self.get_logger().error(f"cycle {t:.3f} s: ignored adapted_timing ({exc})")
         footsteps = got.get("footsteps")
