@@ -89,6 +89,8 @@ def test_graph_carries_the_next_step_the_sect_5c_rule_re_times(tmp_path):
     assert [entry[0] for entry in landings(ticks)] == pytest.approx(
         [entry[0] for entry in landings(core.ticks)], abs=1e-6)
     assert analysis["diagnostics"]["ismpc_ros: lip_plant_node"]["fell"] == "no"
+    sta = analysis["diagnostics"]["ismpc_ros: sta_node"]
+    assert int(sta["next_step_retimings"]) == len(rule)
 
 
 def test_graph_without_sta_fails_where_the_core_fails(tmp_path):

@@ -50,6 +50,9 @@ class StaNode(Node):
         self.support_key: tuple | None = None
         self.touchdown_s = 0.0
         self.statuses: dict[str, int] = {}
+        #: cycles where the Sect. V-C rule re-timed the next step, and the last (T_s, T_ds)
+        self.next_step_retimings = 0
+        self.last_next_step_s: tuple[float, float] | None = None
         self.last_cycle_ns: int | None = None
         self.last_output: bytes | None = None  # serialized adapted_timing
         self.pub_adapted = self.create_publisher(Path, "adapted_timing", CYCLE_QOS)
@@ -142,6 +145,9 @@ class StaNode(Node):
             self.timer.stop()
             return
         self.statuses[decision.status] = self.statuses.get(decision.status, 0) + 1
+        if decision.following_step_s is not None:
+            self.next_step_retimings += 1
+            self.last_next_step_s = decision.following_step_s
         if decision.landing_time_s is not None:
             plan = plan.retimed(decision.landing_time_s, in_ds, decision.following_step_s)
             self.last_output = plan_to_cdr(plan, stamp_ns)
@@ -156,6 +162,9 @@ class StaNode(Node):
         if (stamp_ns // self.delta_ns) % 20 == 0 or decision.status.startswith("infeasible"):
             values = dict(self.timer.summary())
             values.update({f"status_{k}": v for k, v in self.statuses.items()})
+            values["next_step_retimings"] = self.next_step_retimings
+            if self.last_next_step_s is not None:
+                values["last_next_step_s"] = [round(v, 6) for v in self.last_next_step_s]
             values["last_status"] = decision.status
             self.pub_diag.publish(diagnostics(
                 "sta_node", t, not decision.status.startswith(("infeasible", "timing")),
