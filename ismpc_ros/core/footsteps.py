@@ -56,8 +56,7 @@ class FootstepPlan:
         if self.num_candidates < 2:
             return None
         landing = self.landing_times_s
-        return (round(float(landing[3] - landing[2]), 9),
-                round(float(self.ds_end_times_s[2] - landing[2]), 9))
+        return float(landing[3] - landing[2]), float(self.ds_end_times_s[2] - landing[2])
 
     def validate(self) -> FootstepPlan:
         """Check shapes, finiteness, sides and timing; return self.
@@ -104,7 +103,7 @@ class FootstepPlan:
         """The plan with t_s^1 moved to next_landing_time_s [s].
 
         Later timestamps shift by the same amount and, in double support, so does the current
-        ramp: the convention of GaitSchedule.shift_next_landing. With following_step_s =
+        ramp (GaitSchedule.shift_next_landing applies these times). With following_step_s =
         (T_s, T_ds) [s], the step that starts at t_s^1 then lasts T_s (t_s^2 - t_s^1) with a
         double support of T_ds, and the timestamps after it shift with t_s^2.
         """

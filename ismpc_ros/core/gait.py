@@ -157,31 +157,20 @@ class GaitSchedule:
         In double support the current double support ramp is re-timed with it (the single
         support duration of the current step is kept), which is the parametrization of the
         paper's feasibility bounds (14)-(15). With following_step_s = (T_s, T_ds) [s], the step
-        that starts at t_s^1 is resized as in FootstepPlan.retimed (the Sect. V-C rule adapting
-        the next step). Returns the shift applied to t_s^1 [s].
+        that starts at t_s^1 is resized (the Sect. V-C rule adapting the next step). The times
+        are FootstepPlan.retimed's. Returns the shift applied to t_s^1 [s].
         """
         if not self._upcoming:
             return 0.0
         shift = float(new_landing_time_s) - self._upcoming[0].landing_time_s
         if shift == 0.0 and following_step_s is None:
             return 0.0
-        self._upcoming = [
-            replace(fs, landing_time_s=fs.landing_time_s + shift,
-                    ds_end_time_s=fs.ds_end_time_s + shift)
-            for fs in self._upcoming
-        ]
-        if in_double_support:
-            self.support = replace(self.support,
-                                   landing_time_s=self.support.landing_time_s + shift,
-                                   ds_end_time_s=self.support.ds_end_time_s + shift)
-        if following_step_s is not None and len(self._upcoming) > 1:
-            duration, double_support = following_step_s
-            first, *rest = self._upcoming
-            later = first.landing_time_s + duration - rest[0].landing_time_s
-            self._upcoming = [
-                replace(first, ds_end_time_s=first.landing_time_s + double_support),
-                *(replace(fs, landing_time_s=fs.landing_time_s + later,
-                          ds_end_time_s=fs.ds_end_time_s + later) for fs in rest),
-            ]
+        # one mechanism for the schedule and for plans: re-time the plan, read its times back
+        retimed = self._make_plan().retimed(new_landing_time_s, in_double_support,
+                                            following_step_s)
+        landing, ds_end = retimed.landing_times_s.tolist(), retimed.ds_end_times_s.tolist()
+        self.support = replace(self.support, landing_time_s=landing[1], ds_end_time_s=ds_end[1])
+        self._upcoming = [replace(fs, landing_time_s=ts, ds_end_time_s=te)
+                          for fs, ts, te in zip(self._upcoming, landing[2:], ds_end[2:])]
         self._plan = None
         return shift

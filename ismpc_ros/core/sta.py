@@ -24,6 +24,7 @@ import numpy as np
 from .config import RobotConfig
 from .feasibility import LinearBounds, feasibility_coefficients, linearized_bounds
 from .footsteps import FootstepPlan
+from .lip import divergent_component
 from .simulation import TimingContext, TimingDecision
 
 STATUS_NOMINAL = "nominal"  # candidate timing kept
@@ -250,8 +251,7 @@ class StepTimingAdapter:
             # the support foot swings to footstep j = 2 during the single support of the step
             swing_s = max(swing_s, float(np.abs(positions[3] - positions[1]).max())
                           / cfg.swing_velocity_max_mps)
-        (xc, xv, _), (yc, yv, _) = state.tolist()
-        xu, yu = xc + xv / cfg.eta, yc + yv / cfg.eta
+        xu, yu = divergent_component(state, cfg.eta).tolist()
         ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
         in_ds = context.in_double_support
 

@@ -22,7 +22,7 @@ from ismpc_ros.core.errors import IsmpcError
 from ismpc_ros.core.footsteps import LEFT, RIGHT
 from ismpc_ros.core.gait import GaitSchedule
 from ismpc_ros.core.gait_generator import GaitGenerator
-from ismpc_ros.core.lip import LipModel
+from ismpc_ros.core.lip import LipModel, divergent_component
 from ismpc_ros.core.simulation import initial_state, standing_feet
 from msg_adapters.cdr import encode_path
 from msg_adapters.outputs import (
@@ -217,7 +217,7 @@ class GaitGeneratorNode(Node):
         self.pub_zmp_plan.publish(encode_path(t_ns, WORLD_FRAME, [
             (t_ns + (i + 1) * delta_ns, WORLD_FRAME, x, y)
             for i, (x, y) in enumerate(solution.zmp_trajectory_in_world.tolist())]))
-        xu = state[:, 0] + state[:, 1] / cfg.eta
+        xu = divergent_component(state, cfg.eta)
         self.pub_markers.publish(gait_markers(
             t, footsteps, state[:, 0], state[:, 2], xu, (cfg.footprint_x_m, cfg.footprint_y_m),
             self.region, cfg.com_height_m))
