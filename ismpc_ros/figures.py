@@ -66,10 +66,7 @@ def figure_4(out: Path) -> Path:
         ax.legend(fontsize=8, ncol=2)
     axes[1].set_xlabel("t [s] (shaded: double support)")
     axes[0].set_title("HRP-4, nominal walk: bounds of F (solid) and F_est (dashed)", fontsize=10)
-    path = out / "fig4_feasibility_bounds.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "fig4_feasibility_bounds.png")
 
 
 def figure_6(out: Path) -> Path:
@@ -117,7 +114,11 @@ def figure_6(out: Path) -> Path:
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.legend(fontsize=8, loc="upper left")
-    path = out / "fig6_push_feasibility.png"
+    return _save(fig, out / "fig6_push_feasibility.png")
+
+
+def _save(fig, path: Path) -> Path:
+    """Write a figure as PNG at the resolution of every figure here, and free it."""
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -171,28 +172,19 @@ def figure_7(out: Path) -> Path:
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.legend(fontsize=8, loc="upper left")
-    path = out / "fig7_lateral_push_vs_dcm.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "fig7_lateral_push_vs_dcm.png")
 
 
 def figure_next_step_rule(out: Path) -> Path:
     """Sect. V-C: land at once, with and without re-timing the next step (V-B footprint)."""
-    from .controllers import with_footprint
+    from .controllers import run_controller, with_footprint
 
     base = with_footprint(load_robot("hrp4"), 0.01)
     push = Push((250.0, 0.0), 3.2, 0.1)
     fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True, constrained_layout=True)
     for column, adapt in enumerate((False, True)):
         config = base.replace(sta_adapt_next_step=adapt)
-        loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))
-        ticks = []
-        while loop.time_s < 4.2:
-            record = loop.step(push)
-            ticks.append(record)
-            if "fell" in record:
-                break
+        ticks = run_controller("ismpc-sta", config, 4.2, push=push).ticks
         shown = [r for r in ticks if r["t"] >= 3.1 and "xu_min" in r]
         t = [r["t"] for r in shown]
         landings = [r["t"] for r in ticks if "landed" in r and r["t"] >= 3.1]
@@ -225,7 +217,4 @@ def figure_next_step_rule(out: Path) -> Path:
             + (f"\n({nexts})" if adapt and nexts else ""), fontsize=9)
     fig.suptitle("Sect. V-C rule, HRP-4 with d_z = 0.01 m, (250, 0) N push at 3.2 s for 0.1 s",
                  fontsize=10)
-    path = out / "fig_next_step_rule.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "fig_next_step_rule.png")

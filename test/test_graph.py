@@ -41,6 +41,16 @@ def landings(ticks):
     return out
 
 
+def assert_walks_as_the_core(ticks, core_ticks, keys):
+    """Every graph tick has the core's values (to 1e-6) of these tick record keys."""
+    by_t = {round(t["t"], 6): t for t in core_ticks}
+    for tick in ticks:
+        ref = by_t[round(tick["t"], 6)]
+        for key in keys:
+            np.testing.assert_allclose(tick[key], ref[key], rtol=0, atol=1e-6,
+                                       err_msg=f"{key} at t = {tick['t']}")
+
+
 def test_graph_reproduces_the_core_simulation_of_the_va_push_with_sta(tmp_path):
     result, analysis = graph(tmp_path, robot="hrp4", duration_s=4.0, push=V_A_PUSH, sta=True)
     ticks = analysis["ticks"]
@@ -48,15 +58,8 @@ def test_graph_reproduces_the_core_simulation_of_the_va_push_with_sta(tmp_path):
     config = load_robot("hrp4")
     core = run_controller("ismpc-sta", config, 4.0, push=Push(V_A_PUSH[:2], 2.7, 0.1))
     assert not core.fell
-    by_t = {round(t["t"], 6): t for t in core.ticks}
-    for tick in ticks:
-        ref = by_t[round(tick["t"], 6)]
-        np.testing.assert_allclose(tick["com"], ref["com"], atol=1e-6)
-        assert tick["adapted_next_landing_s"] == pytest.approx(ref["adapted_next_landing_s"],
-                                                               abs=1e-6)
-        assert tick["candidate_next_landing_s"] == pytest.approx(
-            ref["candidate_next_landing_s"], abs=1e-6)
-        np.testing.assert_allclose(tick["support_footstep"], ref["support_footstep"], atol=1e-6)
+    assert_walks_as_the_core(ticks, core.ticks, ("com", "adapted_next_landing_s",
+                                                 "candidate_next_landing_s", "support_footstep"))
     # the step due at 3.0 s was shortened, as in the core simulation (to 2.851 s)
     shortened = [t for t in ticks if t["t"] > 2.7 and t["adapted_next_landing_s"] < 2.9]
     assert shortened
@@ -78,12 +81,7 @@ def test_graph_carries_the_next_step_the_sect_5c_rule_re_times(tmp_path):
     assert not core.fell
     rule = [t for t in core.ticks if "sta_following_step_s" in t]
     assert rule and rule[0]["sta_following_step_recovers"]
-    by_t = {round(t["t"], 6): t for t in core.ticks}
-    for tick in ticks:
-        ref = by_t[round(tick["t"], 6)]
-        np.testing.assert_allclose(tick["com"], ref["com"], atol=1e-6)
-        assert tick["adapted_next_landing_s"] == pytest.approx(ref["adapted_next_landing_s"],
-                                                               abs=1e-6)
+    assert_walks_as_the_core(ticks, core.ticks, ("com", "adapted_next_landing_s"))
     # the footsteps stood on, with their touch-down times: the re-timed step lands when the
     # core's does
     assert [entry[0] for entry in landings(ticks)] == pytest.approx(
