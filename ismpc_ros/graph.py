@@ -213,6 +213,13 @@ class Recorder:
                 self.subscribe(topic, types[0])
 
 
+def listening(node: Any, node_name: str, topics: tuple[str, ...]) -> bool:
+    """True when the graph knows node_name's subscription to each of the topics."""
+    return all(any(info.node_name == node_name
+                   for info in node.get_subscriptions_info_by_topic(topic))
+               for topic in topics)
+
+
 def run_graph(run: GraphRun) -> dict[str, Any]:
     """Start the graph, record it, stop it; returns paths, counts and exit codes."""
     import rclpy
@@ -258,9 +265,13 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
                 controllers += (run.bridge_node,)
                 extra = ("/joint_commands",)
             procs = start_nodes(run, domain_id, out / "logs", controllers)
-            # the plant starts once the recorder hears every controller output
+            # the plant starts once the recorder hears every controller output and the bridge
+            # listens to the references and the clock (its publisher comes up before its
+            # subscriptions, and a lock-step walk can be over before they match)
             wait_until = time.monotonic() + 60.0
-            while not recorder.connected(extra) and time.monotonic() < wait_until:
+            while time.monotonic() < wait_until and not (
+                    recorder.connected(extra) and (run.bridge_node is None or listening(
+                        node, run.bridge_node, ("/reference", "/clock")))):
                 executor.spin_once(timeout_sec=0.05)
             procs.update(start_nodes(run, domain_id, out / "logs", ("lip_plant_node",)))
             plant = procs["lip_plant_node"]
