@@ -24,6 +24,8 @@ from .core.sta import STATUS_STEP_EARLY, StepTimingAdapter  # noqa: E402
 from .robots import load_robot  # noqa: E402
 
 PUSH = Push((97.5, -136.5), 2.7, 0.1)
+#: the ZMP transfer speed bound at which the Sect. V-B push is recovered [m/s]
+FAST_ZMP_MPS = 2.5
 
 
 def region_bounds(loop: ClosedLoop, adapter: StepTimingAdapter) -> tuple[np.ndarray, np.ndarray]:
@@ -144,14 +146,22 @@ def figure_nao_bridge(out: Path) -> Path:
 
 
 def figure_7(out: Path) -> Path:
-    """Sect. V-B: the lateral push (0, 226.2) N at 3.2 s, IS-MPC + STA (d_z = 0.01 m) vs DCM."""
+    """Sect. V-B: the lateral push (0, 226.2) N at 3.2 s, IS-MPC + STA (d_z = 0.01 m) vs DCM.
+
+    IS-MPC + STA runs twice: with the paper's v_z_max = 1.5 m/s, and with 2.5 m/s, the ZMP
+    transfer speed at which it recovers (README, 'What limits the lateral pushes').
+    """
     from .controllers import run_controller, with_footprint
 
     config = with_footprint(load_robot("hrp4"), 0.01)
+    fast = config.replace(zmp_velocity_max_mps=FAST_ZMP_MPS)
     push = Push((0.0, 226.2), 3.2, 0.1)
-    runs = [("IS-MPC + STA (d_z = 0.01 m)", run_controller("ismpc-sta", config, 8.0, push=push)),
+    runs = [("IS-MPC + STA (d_z = 0.01 m, v_z_max = 1.5 m/s)",
+             run_controller("ismpc-sta", config, 8.0, push=push)),
+            (f"IS-MPC + STA (d_z = 0.01 m, v_z_max = {FAST_ZMP_MPS} m/s)",
+             run_controller("ismpc-sta", fast, 8.0, push=push)),
             ("DCM step timing [10]", run_controller("dcm-sta", config, 8.0, push=push))]
-    fig, axes = plt.subplots(2, 1, figsize=(9, 7), constrained_layout=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
     for ax, (name, result) in zip(axes, runs):
         ticks = result.ticks
         ax.plot([t["com"][0] for t in ticks], [t["com"][1] for t in ticks], color="black",

@@ -96,3 +96,22 @@ def test_the_vb_push_defeats_the_dcm_method_pushed_at_the_start_of_its_single_su
     strict = SweepSpec("hrp4", "dcm-sta", "y", push_time_s=3.4, footprint_m=0.01,
                        require_recovery=True)
     assert withstands(late, 226.2) and not withstands(strict, 226.2)
+
+
+@pytest.mark.slow
+def test_the_lateral_limits_with_sta_are_set_by_the_zmp_transfer_speed():
+    """The support-to-swing pushes the paper withstands and we do not, withstood at 2.5 m/s.
+
+    STA puts the foot down early; the ZMP then has to cross up to 0.28 m, and the double
+    support eps_t of QP-STA (and the next-step rule) lets it do so no faster than v_z_max. With
+    the paper's 1.5 m/s, the Sect. V-B push (0, 226.2) N and a (0, -230) N push in Sect. V-A
+    win; with 2.5 m/s both are withstood, and nothing else changed.
+    """
+    fast = (("zmp_velocity_max_mps", 2.5),)
+    cases = (SweepSpec("hrp4", "ismpc-sta", "y", push_time_s=3.2, footprint_m=0.01),
+             SweepSpec("hrp4", "ismpc-sta", "y", push_time_s=2.7))
+    for spec, force in zip(cases, (226.2, -230.0)):
+        assert not withstands(spec, force)
+        faster = SweepSpec(spec.robot, spec.controller, spec.axis, spec.push_time_s,
+                           spec.push_duration_s, spec.footprint_m, fast)
+        assert withstands(faster, force)
