@@ -213,6 +213,20 @@ class Recorder:
                 self.subscribe(topic, types[0])
 
 
+#: how long to keep spinning once our side has matched every publisher [s]: a match seen by
+#: our subscription does not mean the publisher has matched us yet, and until it has, what it
+#: publishes (volatile durability) is not delivered to us. Discovery is mutual and completes
+#: within milliseconds on one host; this covers the other side's half.
+DISCOVERY_SETTLE_S = 0.5
+
+
+def settle(executor: Any, seconds: float = DISCOVERY_SETTLE_S) -> None:
+    """Spin the executor for `seconds`, so that discovery completes on the other side too."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.02)
+
+
 def listening(node: Any, node_name: str, topics: tuple[str, ...]) -> bool:
     """True when the graph knows node_name's subscription to each of the topics."""
     return all(any(info.node_name == node_name
@@ -273,6 +287,7 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
                     recorder.connected(extra) and (run.bridge_node is None or listening(
                         node, run.bridge_node, ("/reference", "/clock")))):
                 executor.spin_once(timeout_sec=0.05)
+            settle(executor)
             procs.update(start_nodes(run, domain_id, out / "logs", ("lip_plant_node",)))
             plant = procs["lip_plant_node"]
             last_discovery = 0.0

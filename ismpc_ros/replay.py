@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .core.footsteps import FootstepPlan
-from .graph import GraphRun, default_domain_id, start_nodes, stop_graph
+from .graph import GraphRun, default_domain_id, settle, start_nodes, stop_graph
 from .nodes.common import TimedPlanDecoder, make_executor
 from .robots import load_robot
 
@@ -153,6 +153,7 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
                     or any(s.get_publisher_count() < 1 for s in node.subscriptions
                            if s.topic_name in OUTPUTS)):
                 executor.spin_once(timeout_sec=0.05)
+            settle(executor)  # and every controller's publisher has matched us
             cmd_vels = list(inputs["cmd_vels"])
             stamps = list(states)
             writer.add_topic("/com_state", "nav_msgs/msg/Odometry")
