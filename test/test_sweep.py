@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from ismpc_ros.core.errors import ConfigError
@@ -103,7 +105,8 @@ def test_the_lateral_limits_with_sta_are_set_by_the_zmp_transfer_speed():
     """The support-to-swing pushes the paper withstands and we do not, withstood at 2.5 m/s.
 
     STA puts the foot down early; the ZMP then has to cross up to 0.28 m, and the double
-    support eps_t of QP-STA (and the next-step rule) lets it do so no faster than v_z_max. With
+    support eps_t of QP-STA (and the next-step rule) shortens that double support only as far
+    as a ZMP moving at v_z_max allows. With
     the paper's 1.5 m/s, the Sect. V-B push (0, 226.2) N and a (0, -230) N push in Sect. V-A
     win; with 2.5 m/s both are withstood, and nothing else changed.
     """
@@ -112,6 +115,4 @@ def test_the_lateral_limits_with_sta_are_set_by_the_zmp_transfer_speed():
              SweepSpec("hrp4", "ismpc-sta", "y", push_time_s=2.7))
     for spec, force in zip(cases, (226.2, -230.0)):
         assert not withstands(spec, force)
-        faster = SweepSpec(spec.robot, spec.controller, spec.axis, spec.push_time_s,
-                           spec.push_duration_s, spec.footprint_m, fast)
-        assert withstands(faster, force)
+        assert withstands(replace(spec, overrides=fast), force)
