@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .controllers import with_footprint
 from .core.config import RobotConfig
 from .core.dcm_sta import bench_dcm
 from .core.qp_backends import installed_backends
@@ -96,8 +97,7 @@ RULE_PUSHES = {"hrp4": (0.01, Push((250.0, 0.0), 3.2, 0.1)),
 def bench_next_step_rule(config: RobotConfig, walks: int = 12) -> dict[str, Any]:
     """The Sect. V-C search over the next step's duration, on the ticks where it runs."""
     footprint, push = RULE_PUSHES[config.robot_name]
-    if footprint is not None:
-        config = config.replace(footprint_x_m=footprint, footprint_y_m=footprint)
+    config = with_footprint(config, footprint)
     samples: list[float] = []
     for _ in range(walks):
         loop = ClosedLoop(config, timing_adapter=StepTimingAdapter(config))

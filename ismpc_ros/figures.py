@@ -187,10 +187,11 @@ def figure_7(out: Path) -> Path:
 
 def figure_next_step_rule(out: Path) -> Path:
     """Sect. V-C: land at once, with and without re-timing the next step (V-B footprint)."""
+    from .bench import RULE_PUSHES
     from .controllers import run_controller, with_footprint
 
-    base = with_footprint(load_robot("hrp4"), 0.01)
-    push = Push((250.0, 0.0), 3.2, 0.1)
+    footprint, push = RULE_PUSHES["hrp4"]
+    base = with_footprint(load_robot("hrp4"), footprint)
     fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True, constrained_layout=True)
     for column, adapt in enumerate((False, True)):
         config = base.replace(sta_adapt_next_step=adapt)

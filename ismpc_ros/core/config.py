@@ -115,8 +115,8 @@ class RobotConfig:
     tail_preview_s: float
     sta_swing_time_bound: bool
     qp_backend: str
-    swing_profile: str = "speed_bound"
-    sta_adapt_next_step: bool = True
+    swing_profile: str
+    sta_adapt_next_step: bool
 
     @property
     def eta(self) -> float:

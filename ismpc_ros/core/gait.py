@@ -166,11 +166,11 @@ class GaitSchedule:
         if shift == 0.0 and following_step_s is None:
             return 0.0
         # one mechanism for the schedule and for plans: re-time the plan, read its times back
-        retimed = self._make_plan().retimed(new_landing_time_s, in_double_support,
-                                            following_step_s)
+        base = self._plan if self._plan is not None else self._make_plan()
+        retimed = base.retimed(new_landing_time_s, in_double_support, following_step_s)
         landing, ds_end = retimed.landing_times_s.tolist(), retimed.ds_end_times_s.tolist()
         self.support = replace(self.support, landing_time_s=landing[1], ds_end_time_s=ds_end[1])
         self._upcoming = [replace(fs, landing_time_s=ts, ds_end_time_s=te)
                           for fs, ts, te in zip(self._upcoming, landing[2:], ds_end[2:])]
-        self._plan = None
+        self._plan = retimed  # what _make_plan would now build
         return shift

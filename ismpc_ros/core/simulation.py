@@ -199,9 +199,7 @@ class ClosedLoop:
         if self.timing_adapter is not None:
             decision = self.timing_adapter.adapt(t, plan, self.state,
                                                  self.timing_context(t, plan))
-            if decision.landing_time_s is not None and (
-                    decision.landing_time_s != candidate_next
-                    or decision.following_step_s is not None):
+            if decision.landing_time_s is not None:
                 self.schedule.shift_next_landing(decision.landing_time_s, in_ds,
                                                  decision.following_step_s)
                 plan = self.schedule.window(t)

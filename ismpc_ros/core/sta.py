@@ -132,10 +132,7 @@ class StepTimingAdapter:
             gap = max(abs((1.0 - sigma) * (px - sx)), abs((1.0 - sigma) * (py - sy)))
             eps_t = (next_landing - ramp_end) + gap / cfg.zmp_velocity_max_mps
         elif cfg.sta_swing_time_bound:
-            if context.previous_target_in_world is not None:
-                tx, ty = context.previous_target_in_world[:2]
-            else:
-                tx, ty = plan.positions_in_world[2].tolist()
+            tx, ty = _swing_target(plan, context).tolist()
             swing = context.swing_foot_position_in_world
             gap = max(abs(float(swing[0]) - tx), abs(float(swing[1]) - ty))
             eps_t = gap / cfg.swing_velocity_max_mps
@@ -193,11 +190,11 @@ class StepTimingAdapter:
             chosen, status = problem.delta_lambda_max, STATUS_STEP_EARLY
         else:
             chosen, status = least_violation(problem), STATUS_LEAST_VIOLATION
+        landing_s = t_s + math.log(1.0 / chosen) / eta
         rule_time_s = None
         if self.enabled and not solution.feasible and self.config.sta_adapt_next_step:
             rule_started = time.perf_counter()
-            following = self.following_step(t_s, plan, state, context,
-                                            t_s + math.log(1.0 / chosen) / eta)
+            following = self.following_step(t_s, plan, state, context, landing_s)
             rule_time_s = time.perf_counter() - rule_started
         ab, gb = estimate.alpha_bar, estimate.gamma_bar
         report = {
@@ -218,8 +215,7 @@ class StepTimingAdapter:
             report["sta_following_step_recovers"] = following.recovers
         if chosen == problem.delta_lambda_candidate and following is None:
             return TimingDecision(None, status, report)
-        return TimingDecision(t_s + math.log(1.0 / chosen) / eta, status, report,
-                              following_step_s)
+        return TimingDecision(landing_s, status, report, following_step_s)
 
     def following_step(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
                        context: TimingContext, landing_s: float) -> FollowingStep | None:
@@ -234,17 +230,15 @@ class StepTimingAdapter:
         swing-time bound, the time the swing foot needs.
         Returns None when the candidate timing is kept.
         """
-        if plan.num_candidates < 2:
+        current = plan.following_step_s
+        if current is None:
             return None
         cfg = self.config
-        landing = plan.landing_times_s
         positions = plan.positions_in_world
-        candidate = float(landing[3] - landing[2])
-        current = (candidate, float(plan.ds_end_times_s[2] - landing[2]))
+        candidate = current[0]
         # the candidate gait's share nu (not the plan's, which an earlier re-timing may hold)
-        share = cfg.double_support_duration_s / cfg.step_duration_s
-        target = (positions[2] if context.previous_target_in_world is None
-                  else np.asarray(context.previous_target_in_world[:2], dtype=float))
+        share = cfg.double_support_ratio
+        target = _swing_target(plan, context)
         transfer_s = float(np.abs(target - positions[1]).max()) / cfg.zmp_velocity_max_mps
         swing_s = cfg.sampling_time_s  # at least one tick of single support, to swing in
         if cfg.sta_swing_time_bound:
@@ -276,6 +270,13 @@ class StepTimingAdapter:
         if max(abs(a - b) for a, b in zip(timing(best), current)) < 1e-9:
             return None
         return FollowingStep(*timing(best), recovers)
+
+
+def _swing_target(plan: FootstepPlan, context: TimingContext) -> np.ndarray:
+    """Where the swing foot is headed: x_f^{1|k-1} of the last IS-MPC, else footstep j = 1."""
+    if context.previous_target_in_world is None:
+        return plan.positions_in_world[2]
+    return np.asarray(context.previous_target_in_world[:2], dtype=float)
 
 
 def _nearest_feasible(grid: list[float], target: float,
