@@ -13,7 +13,7 @@ from ismpc_ros.core.errors import ConfigError, KinematicsError
 from ismpc_ros.core.nao_bench import bench_ik, walk_references
 from ismpc_ros.core.nao_ik import DEFAULT_COM_HEIGHT_OFFSET_M, IkSettings, NaoLegIk
 from ismpc_ros.core.nao_joints import LEG_DOF_NAMES, POSITION_LIMITS, joint_state_angles
-from ismpc_ros.core.nao_model import load_nao_model, load_public_nao_model
+from ismpc_ros.core.nao_model import load_nao_model
 from ismpc_ros.robots import load_robot
 
 SOLE_TOLERANCE_M = 1e-3
@@ -100,7 +100,7 @@ def test_fk_of_the_ik_reproduces_the_walk(model, walk):
 @needs_public_nao_urdf
 def test_public_description_agrees_with_the_commanded_angles(model, walk):
     """The JointState angles, read back by name into the public NAO description."""
-    public = load_public_nao_model(PUBLIC_NAO_URDF)
+    public = load_nao_model(PUBLIC_NAO_URDF)
     ik = NaoLegIk(model)
     for com, left, right in list(zip(walk.com, walk.left_sole, walk.right_sole))[::5]:
         result = ik.solve(com, left, right)

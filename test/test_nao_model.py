@@ -17,7 +17,6 @@ from ismpc_ros.core.nao_model import (
     default_urdf_path,
     load_nao_model,
     load_nao_model_from_xml,
-    load_public_nao_model,
 )
 
 # documented NAO H25 V5 leg constants [m]
@@ -33,7 +32,7 @@ def ours():
 def public():
     if not PUBLIC_NAO_URDF.is_file():
         pytest.skip(f"{PUBLIC_NAO_URDF} not found")
-    return load_public_nao_model(PUBLIC_NAO_URDF)
+    return load_nao_model(PUBLIC_NAO_URDF)
 
 
 def random_legs(model, count, seed=7):
@@ -145,7 +144,7 @@ def test_soles_and_com_match_the_public_description(ours, public):
 
 @needs_public_nao_urdf
 def test_public_model_holds_the_upper_body_posture(public):
-    arms_down = load_public_nao_model(
+    arms_down = load_nao_model(
         PUBLIC_NAO_URDF, {"LShoulderPitch": 1.5, "RShoulderPitch": 1.5, "LFinger11": 0.5})
     leg = np.zeros(11)
     moved = arms_down.com(leg) - public.com(leg)
@@ -156,7 +155,7 @@ def test_public_model_holds_the_upper_body_posture(public):
 
 @needs_public_nao_urdf
 def test_default_upper_body_posture_keeps_the_lumped_com(ours):
-    held = load_public_nao_model(PUBLIC_NAO_URDF, DEFAULT_UPPER_BODY_POSTURE)
+    held = load_nao_model(PUBLIC_NAO_URDF, DEFAULT_UPPER_BODY_POSTURE)
     for leg in random_legs(ours, 10, seed=2):
         assert np.linalg.norm(held.com(leg) - ours.com(leg)) < 1e-5
 

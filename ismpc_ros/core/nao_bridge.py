@@ -26,7 +26,6 @@ from .errors import KinematicsError
 from .nao_ik import DEFAULT_COM_HEIGHT_OFFSET_M, IkResult, NaoLegIk
 from .nao_joints import (
     DEFAULT_UPPER_BODY_POSTURE,
-    LEG_JOINT_NAMES,
     enforce_limits,
     joint_state_angles,
 )
@@ -294,12 +293,10 @@ class NaoBridge:
         return out
 
     def _command(self, t_ns: int, reference: GaitReference) -> JointCommand:
-        com, left, right = reference.sample(t_ns)
-        com = com.copy()
+        com, left, right = reference.sample(t_ns)  # fresh arrays
         com[2] += self.settings.com_height_offset_m
-        started = time.perf_counter()
         result = self.ik.solve(com, (*left, 0.0), (*right, 0.0), initial=self._last_ik)
-        self.stats.ik_times_s.append(time.perf_counter() - started)
+        self.stats.ik_times_s.append(result.solve_time_s)
         self._last_ik = result
         stats = self.stats
         stats.commands += 1
@@ -311,9 +308,7 @@ class NaoBridge:
         else:
             stats.max_sole_error_m = max(stats.max_sole_error_m, result.sole_position_error_m)
             stats.max_com_error_m = max(stats.max_com_error_m, result.com_error_m)
-        previous = None
-        if self._last is not None:
-            previous = {name: self._last.positions[name] for name in LEG_JOINT_NAMES}
+        previous = None if self._last is None else self._last.positions  # read by name
         limited = enforce_limits(previous, result.joint_angles, self.period_ns * 1e-9)
         if limited.bound:
             stats.limited_commands += 1

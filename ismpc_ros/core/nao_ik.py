@@ -175,10 +175,6 @@ def _target_pose(value: object, name: str) -> pin.SE3:
     return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), np.array([x, y, z]))
 
 
-def _finite_scalar(value: object, name: str) -> float:
-    return finite_number(value, name)
-
-
 class NaoLegIk:
     """Leg IK of one NAO model, warm-started from its previous reachable solution.
 
@@ -255,18 +251,13 @@ class NaoLegIk:
         com = np.array(_numbers(com_in_world, 3, "com_in_world", "3 numbers (x, y, z)"))
         left = _target_pose(left_sole, "left_sole")
         right = _target_pose(right_sole, "right_sole")
-        roll = _finite_scalar(torso_roll_rad, "torso_roll_rad")
-        pitch = _finite_scalar(torso_pitch_rad, "torso_pitch_rad")
         if initial is not None:
             x = self._initial_unknowns(initial)
         elif self._last is not None:
             x = self._predicted()
         else:
             x = self.seed(com, left, right)
-        if self._level_key != (roll, pitch):
-            self._level_key = (roll, pitch)
-            self._level = pin.Quaternion(pin.rpy.rpyToMatrix(roll, pitch, 0.0)).coeffs().tolist()
-        level = self._level
+        level = self._level_quaternion(torso_roll_rad, torso_pitch_rad)
         result = self._iterate(x, com, left, right, level, started, self.settings.max_iterations)
         if not result.reachable and self.settings.clamp_bisections > 0:
             result = self._clamp_target(x, com, left, right, level, started, result)
@@ -290,12 +281,19 @@ class NaoLegIk:
         """
         x = self._initial_unknowns(unknowns)
         com = np.array(_numbers(com_in_world, 3, "com_in_world", "3 numbers (x, y, z)"))
-        level = pin.Quaternion(pin.rpy.rpyToMatrix(
-            _finite_scalar(torso_roll_rad, "torso_roll_rad"),
-            _finite_scalar(torso_pitch_rad, "torso_pitch_rad"), 0.0)).coeffs().tolist()
+        level = self._level_quaternion(torso_roll_rad, torso_pitch_rad)
         self._place(x, com, _target_pose(left_sole, "left_sole"),
                     _target_pose(right_sole, "right_sole"), level)
         return self._residual.copy(), self._jacobian().copy()
+
+    def _level_quaternion(self, torso_roll_rad: object, torso_pitch_rad: object) -> list[float]:
+        """The torso orientation (x, y, z, w) held: roll and pitch, no yaw (cached)."""
+        roll = finite_number(torso_roll_rad, "torso_roll_rad")
+        pitch = finite_number(torso_pitch_rad, "torso_pitch_rad")
+        if self._level_key != (roll, pitch):
+            self._level_key = (roll, pitch)
+            self._level = pin.Quaternion(pin.rpy.rpyToMatrix(roll, pitch, 0.0)).coeffs().tolist()
+        return self._level
 
     def _predicted(self) -> np.ndarray:
         """Warm start: the last solution, extrapolated linearly from the one before it.
@@ -490,8 +488,6 @@ class NaoLegIk:
 
     def _limits_held(self, leg_q: np.ndarray, clamped: np.ndarray) -> dict[str, str]:
         held: dict[str, str] = {}
-        if not clamped.any():
-            return held
         for i in np.flatnonzero(clamped):
             if leg_q[i] <= self._lower[i]:
                 held[LEG_DOF_NAMES[i]] = "lower"
@@ -517,16 +513,11 @@ def _bound_step(step: np.ndarray, max_m: float, max_rad: float) -> None:
         step *= scale
 
 
-def _distance(a: np.ndarray, b: np.ndarray) -> float:
-    d = a - b
-    return math.sqrt(float(d @ d))
-
-
 def _unreachable_reason(left: pin.SE3, right: pin.SE3, oml: pin.SE3, omr: pin.SE3,
                         orientation_error: float, com_error: float,
                         at_limit: dict[str, str]) -> str:
-    parts = [f"left sole {_distance(left.translation, oml.translation) * 1e3:.1f} mm and "
-             f"right sole {_distance(right.translation, omr.translation) * 1e3:.1f} mm from "
+    parts = [f"left sole {math.dist(left.translation, oml.translation) * 1e3:.1f} mm and "
+             f"right sole {math.dist(right.translation, omr.translation) * 1e3:.1f} mm from "
              "their targets",
              f"sole orientation {math.degrees(orientation_error):.2f} deg off",
              f"CoM {com_error * 1e3:.1f} mm off"]

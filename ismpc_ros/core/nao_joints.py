@@ -34,21 +34,6 @@ LEG_JOINT_TO_DOF: tuple[int, ...] = (0, 1, 2, 3, 4, 5, 0, 6, 7, 8, 9, 10)
 #: the joint that follows LHipYawPitch (same motor)
 HIP_YAW_PITCH_FOLLOWER = "RHipYawPitch"
 
-#: nao_lola's JointIndexes constants (25 joints, one HipYawPitch)
-NAO_LOLA_CONSTANTS: dict[str, int] = {
-    "HEADYAW": 0, "HEADPITCH": 1,
-    "LSHOULDERPITCH": 2, "LSHOULDERROLL": 3, "LELBOWYAW": 4, "LELBOWROLL": 5, "LWRISTYAW": 6,
-    "LHIPYAWPITCH": 7, "LHIPROLL": 8, "LHIPPITCH": 9, "LKNEEPITCH": 10, "LANKLEPITCH": 11,
-    "LANKLEROLL": 12,
-    "RHIPROLL": 13, "RHIPPITCH": 14, "RKNEEPITCH": 15, "RANKLEPITCH": 16, "RANKLEROLL": 17,
-    "RSHOULDERPITCH": 18, "RSHOULDERROLL": 19, "RELBOWYAW": 20, "RELBOWROLL": 21,
-    "RWRISTYAW": 22,
-    "LHAND": 23, "RHAND": 24,
-}
-
-#: number of joints in nao_lola's arrays
-NAO_LOLA_NUM_JOINTS = 25
-
 #: the Aldebaran names in nao_lola index order (index 7: LHipYawPitch, for both hips)
 NAO_LOLA_JOINT_NAMES: tuple[str, ...] = (
     "HeadYaw", "HeadPitch",
@@ -58,6 +43,13 @@ NAO_LOLA_JOINT_NAMES: tuple[str, ...] = (
     "RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll", "RWristYaw",
     "LHand", "RHand",
 )
+
+#: nao_lola's JointIndexes constants (25 joints, one HipYawPitch): the upper-case names
+NAO_LOLA_CONSTANTS: dict[str, int] = {
+    name.upper(): i for i, name in enumerate(NAO_LOLA_JOINT_NAMES)}
+
+#: number of joints in nao_lola's arrays
+NAO_LOLA_NUM_JOINTS = len(NAO_LOLA_JOINT_NAMES)
 
 #: nao_lola index of each Aldebaran name (RHipYawPitch shares LHipYawPitch's index)
 NAO_LOLA_INDEX: dict[str, int] = {

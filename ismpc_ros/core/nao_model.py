@@ -9,8 +9,8 @@ them and the hip coupling is applied here.
 
 The default model is ismpc_ros's own (``urdf/nao_v5_ismpc.urdf``: legs and a torso lumping the
 head and arms at their zero configuration), found in the source tree first, then in the installed
-package share folder. ``load_public_nao_model`` reads a full NAO description (for example the
-public nao_v50.urdf or the robot's own) the same way.
+package share folder. ``load_nao_model`` reads a full NAO description (for example the
+public nao_v50.urdf or the robot's own) the same way, its upper body held at a posture.
 """
 
 from __future__ import annotations
@@ -84,7 +84,6 @@ class NaoModel:
         total_mass_kg: total mass of the model [kg].
         lower: lower position limits of the 11 leg DOF [rad] (both hips for HipYawPitch).
         upper: upper position limits of the 11 leg DOF [rad].
-        velocity_limit: velocity limits of the 11 leg DOF [rad/s].
 
     """
 
@@ -102,14 +101,11 @@ class NaoModel:
         self._joint_to_dof = np.array(LEG_JOINT_TO_DOF)
         lower12 = model.lowerPositionLimit[self._leg_q_index]
         upper12 = model.upperPositionLimit[self._leg_q_index]
-        velocity12 = model.velocityLimit[self._leg_v_index]
         self.lower = np.full(NUM_LEG_DOF, -np.inf)
         self.upper = np.full(NUM_LEG_DOF, np.inf)
-        self.velocity_limit = np.full(NUM_LEG_DOF, np.inf)
         for joint, dof in enumerate(LEG_JOINT_TO_DOF):  # HipYawPitch: the tighter of the two
             self.lower[dof] = max(self.lower[dof], lower12[joint])
             self.upper[dof] = min(self.upper[dof], upper12[joint])
-            self.velocity_limit[dof] = min(self.velocity_limit[dof], velocity12[joint])
         if not np.all(self.lower < self.upper):
             raise KinematicsError("empty leg joint range", str(source))
         self._q = self._template(fixed_joints or {})
@@ -117,9 +113,6 @@ class NaoModel:
         self._check_torso_frame()
         self.total_mass_kg = float(pin.computeTotalMass(model))
         self._stack = np.zeros((NUM_TASK_ROWS, model.nv))
-        first = int(self._leg_q_index[0])
-        contiguous = np.array_equal(self._leg_q_index, np.arange(first, first + 12))
-        self._leg_slice = slice(first, first + 12) if contiguous else None
 
     # ---------------------------------------------------------------- construction helpers
 
@@ -244,8 +237,8 @@ class NaoModel:
         base = pin.SE3.Identity() if checked is None else checked
         leg = _leg_vector(leg_q)
         quaternion = pin.Quaternion(base.rotation).coeffs()
-        left, right, com, stack = self.evaluate(leg, base.translation, quaternion,
-                                                pin.LOCAL_WORLD_ALIGNED)
+        left, right, com = self.place(leg, base.translation, quaternion)
+        stack = self.frame_jacobians(pin.LOCAL_WORLD_ALIGNED)
         velocity_map = self.velocity_map(6)
         velocity_map[0:3, 0:3] = base.rotation.T
         velocity_map[3:6, 3:6] = base.rotation.T
@@ -264,13 +257,6 @@ class NaoModel:
             velocity_map[self._leg_v_index[joint], num_base_columns + dof] = 1.0
         return velocity_map
 
-    def evaluate(self, leg_q: np.ndarray, position: np.ndarray, quaternion: object,
-                 reference: pin.ReferenceFrame = pin.LOCAL,
-                 ) -> tuple[pin.SE3, pin.SE3, np.ndarray, np.ndarray]:
-        """Unchecked fast path: ``place`` then ``frame_jacobians``."""
-        left, right, com = self.place(leg_q, position, quaternion)
-        return left, right, com, self.frame_jacobians(reference)
-
     def place(self, leg_q: np.ndarray, position: np.ndarray, quaternion: object,
               ) -> tuple[pin.SE3, pin.SE3, np.ndarray]:
         """Unchecked fast path for the IK loop: world placements of the soles and the CoM.
@@ -282,10 +268,7 @@ class NaoModel:
         q = self._q
         q[:3] = position
         q[3:7] = quaternion
-        if self._leg_slice is not None:
-            np.take(leg_q, self._joint_to_dof, out=q[self._leg_slice])
-        else:
-            q[self._leg_q_index] = leg_q[self._joint_to_dof]
+        q[self._leg_q_index] = leg_q[self._joint_to_dof]
         model, data = self.model, self.data
         self._stack[12:15] = pin.jacobianCenterOfMass(model, data, q, False)  # FK, data.J too
         left = pin.updateFramePlacement(model, data, self._sole_ids[0])
@@ -375,18 +358,3 @@ def load_nao_model_from_xml(urdf_xml: str, fixed_joints: Mapping[str, float] | N
     except (RuntimeError, ValueError) as error:
         raise KinematicsError(f"cannot load the URDF ({error})", source) from None
     return NaoModel(model, Path(source), fixed_joints, sole_frames)
-
-
-def load_public_nao_model(urdf_path: str | Path,
-                          upper_body: Mapping[str, float] | None = None) -> NaoModel:
-    """Load a full NAO description (e.g. the public nao_v50.urdf) on the same 11 leg DOF.
-
-    The head, arm, hand and finger joints are held at ``upper_body`` (0 otherwise: the
-    configuration ismpc_ros's model lumps into its torso). Meshes are not needed and the
-    ``mimic`` tags (RHipYawPitch, fingers) are ignored.
-
-    Raises:
-        KinematicsError: missing or unreadable file, missing leg joint or sole frame.
-
-    """
-    return load_nao_model(urdf_path, upper_body)

@@ -60,6 +60,10 @@ except ImportError:  # pragma: no cover - depends on the installation
     JointPositions = JointStiffnesses = None
 
 
+#: LoLA's cycle [s]: the stiffness ramp-down at stop is sent at this rate
+LOLA_CYCLE_S = 0.012
+
+
 class NaoBridgeNode(Node):
     """CoM and feet in, NAO joint angles out."""
 
@@ -88,10 +92,9 @@ class NaoBridgeNode(Node):
             self.get_logger().fatal(f"invalid parameters: {exc}")
             raise NodeConfigError(2) from None
         self.bridge = NaoBridge(settings, NaoLegIk(model))
-        self.ramp = StiffnessRamp(stiffness, ramp)
+        self.ramp = StiffnessRamp(settings.stiffness, settings.stiffness_ramp_s)
         self.fallen = ""
         self.measured: dict[str, float] = {}
-        self.tracking_error_rad = 0.0
         self.bad_references = 0
         self.reported_limited = self.reported_unreachable = 0
         self.last_diag_s = -math.inf
@@ -107,7 +110,7 @@ class NaoBridgeNode(Node):
                                  CYCLE_QOS, raw=True)
         self.create_subscription(JointState, "joint_states", self.on_joint_states, 10)
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
-        self.create_timer(1.0 / rate, self.on_timer)
+        self.create_timer(1.0 / rate, self.flush)
         self.get_logger().info(f"NAO model {model.source} ({model.total_mass_kg:.3f} kg), "
                                f"commands at {rate:g} Hz"
                                + ("" if JointPositions is None else ", nao_lola topics on"))
@@ -148,10 +151,6 @@ class NaoBridgeNode(Node):
                 self.get_logger().warn(f"{status.name}: {self.fallen}; stiffness ramps down")
 
     # --- outputs --------------------------------------------------------------------------------
-    def on_timer(self) -> None:
-        """Send the commands whose time has come."""
-        self.flush()
-
     def flush(self) -> None:
         """Publish every due command (in order), the nao_lola effectors and diagnostics."""
         now_ns = self.get_clock().now().nanoseconds
@@ -173,10 +172,6 @@ class NaoBridgeNode(Node):
         """joint_commands, and nao_lola's effectors when available."""
         self.pub_commands.publish(command_to_joint_state(command.t_ns, command.positions,
                                                          command.velocities))
-        if self.measured:
-            self.tracking_error_rad = max(
-                (abs(command.positions[n] - v) for n, v in self.measured.items()
-                 if n in command.positions), default=0.0)
         if self.pub_lola_positions is not None:
             indexes, positions = nao_lola_command(command.positions)
             self.pub_lola_positions.publish(JointPositions(indexes=indexes,
@@ -192,8 +187,11 @@ class NaoBridgeNode(Node):
                        "bad_references": self.bad_references,
                        "fall": self.fallen or "no",
                        "nao_lola": "on" if self.pub_lola_positions is not None else "off"})
-        if self.measured:
-            values["tracking_error_rad"] = round(self.tracking_error_rad, 5)
+        last = self.bridge.last_command
+        if self.measured and last is not None:
+            values["tracking_error_rad"] = round(max(
+                (abs(last.positions[n] - v) for n, v in self.measured.items()
+                 if n in last.positions), default=0.0), 5)
         stats = self.bridge.stats
         newly_limited = stats.limited_commands - self.reported_limited
         newly_unreachable = stats.unreachable - self.reported_unreachable
@@ -218,12 +216,12 @@ class NaoBridgeNode(Node):
             return
         indexes, _ = nao_lola_command(self.bridge.last_command.positions)
         start = self.ramp.level
-        cycles = max(1, math.ceil(self.ramp.seconds_to_zero() / 0.012))
+        cycles = max(1, math.ceil(self.ramp.seconds_to_zero() / LOLA_CYCLE_S))
         for i in range(1, cycles + 1):
             level = start * (1.0 - i / cycles)
             self.pub_lola_stiffness.publish(JointStiffnesses(
                 indexes=indexes, stiffnesses=[level] * len(indexes)))
-            time.sleep(0.012)
+            time.sleep(LOLA_CYCLE_S)
         self.ramp.stop()
 
     def destroy_node(self) -> None:
