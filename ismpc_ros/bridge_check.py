@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .core.nao_bridge import BridgeSettings, GaitReference, gait_reference
+from .core.nao_bridge import BridgeSettings, GaitReference, gait_reference_of
 from .core.nao_joints import LEG_JOINT_NAMES, VELOCITY_LIMITS
 from .core.nao_model import NaoModel, load_nao_model
 
@@ -24,6 +24,7 @@ def bag_references_and_commands(bag_path: str) -> tuple[
         dict[int, GaitReference], list[tuple[int, dict[str, float], dict[str, float]]]]:
     """Gait references (by t_k [ns]), joint commands (stamp [ns], angles, velocities)."""
     from msg_adapters.references import msg_to_reference
+    from msg_adapters.stamps import time_to_ns
 
     from .bag import BagReader
 
@@ -34,11 +35,9 @@ def bag_references_and_commands(bag_path: str) -> tuple[
             msg = message.message
             if message.topic == "/reference":
                 sample = msg_to_reference(msg)
-                references[sample.t_ns] = gait_reference(
-                    sample.t_ns, int(round(sample.delta_s * 1e9)), sample.positions_now,
-                    sample.velocities_now, sample.positions_next, sample.velocities_next)
+                references[sample.t_ns] = gait_reference_of(sample)
             else:
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                stamp = time_to_ns(msg.header.stamp)
                 commands.append((stamp, dict(zip(msg.name, msg.position)),
                                  dict(zip(msg.name, msg.velocity))))
     return references, commands
@@ -66,8 +65,10 @@ def fidelity(references: dict[int, GaitReference],
     settings = settings or BridgeSettings()
     model = model or load_nao_model()
     starts = np.array(sorted(references))
-    sole_errors, com_errors, checked = [], [], 0
-    free_sole, free_com, limited = [], [], 0
+    sole_errors: list[float] = []
+    com_errors: list[float] = []
+    free_sole: list[float] = []  # the commands no velocity limit held back
+    free_com: list[float] = []
     rows: dict[str, list] = {"t_s": [], "sole_error_mm": [], "com_error_mm": [], "limited": [],
                              **{name: [] for name in LEG_JOINT_NAMES}}
     previous = None
@@ -81,7 +82,7 @@ def fidelity(references: dict[int, GaitReference],
             continue
         com, left, right = reference.sample(stamp)
         com = com + np.array([0.0, 0.0, settings.com_height_offset_m])
-        kinematics = model.forward(model.leg_vector({n: angles[n] for n in LEG_JOINT_NAMES}))
+        kinematics = model.forward(model.leg_vector(angles))
         worst_sole = worst_com = 0.0
         for anchor, anchor_target, other, other_target in (
                 (kinematics.right_sole, right, kinematics.left_sole, left),
@@ -92,13 +93,10 @@ def fidelity(references: dict[int, GaitReference],
             worst_com = max(worst_com, float(np.linalg.norm(world.act(kinematics.com) - com)))
         sole_errors.append(worst_sole)
         com_errors.append(worst_com)
-        checked += 1
         # a joint commanded at its velocity limit: the bridge held it back (reported)
         held_back = any(abs(velocities.get(n, 0.0)) >= VELOCITY_LIMITS[n] * (1.0 - 1e-6)
                         for n in LEG_JOINT_NAMES)
-        if held_back:
-            limited += 1
-        else:
+        if not held_back:
             free_sole.append(worst_sole)
             free_com.append(worst_com)
         if series:
@@ -117,10 +115,10 @@ def fidelity(references: dict[int, GaitReference],
     stamps = np.array([c[0] for c in commands], dtype=np.int64)
     periods_ms = np.diff(stamps) * 1e-6 if len(stamps) > 1 else np.zeros(0)
     out: dict[str, Any] = {
-        "commands": len(commands), "checked": checked,
+        "commands": len(commands), "checked": len(sole_errors),
         "max_sole_error_mm": float(max(sole_errors, default=0.0) * 1e3),
         "max_com_error_mm": float(max(com_errors, default=0.0) * 1e3),
-        "velocity_limited": limited,
+        "velocity_limited": len(sole_errors) - len(free_sole),
         "max_sole_error_mm_unlimited": float(max(free_sole, default=0.0) * 1e3),
         "max_com_error_mm_unlimited": float(max(free_com, default=0.0) * 1e3),
         "stamp_period_ms": sorted(set(np.round(periods_ms, 3).tolist())),

@@ -43,15 +43,13 @@ class GraphRun:
     #: the plant's wall-clock pacing: 1 paces the cycles like a robot, 0 runs lock-step
     real_time_factor: float = 1.0
     extra_parameters: dict[str, Any] = field(default_factory=dict)
-    #: start the robot's bridge too (None: when the robot has one, see BRIDGES)
-    bridge: bool | None = None
+    #: start the robot's bridge too, when it has one (see BRIDGES)
+    bridge: bool = True
 
     @property
     def bridge_node(self) -> str | None:
         """The bridge node this run starts, if any."""
-        if self.bridge is False:
-            return None
-        return BRIDGES.get(self.robot)
+        return BRIDGES.get(self.robot) if self.bridge else None
 
 
 def default_domain_id() -> int:
@@ -300,10 +298,7 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
                     last_discovery = time.monotonic()
                 if time.monotonic() - started > run.timeout_s:
                     break
-            # let the last messages in
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
+            settle(executor)  # let the last messages in
             codes = stop_graph(procs)
             counts = dict(recorder.counts)
         node.destroy_node()

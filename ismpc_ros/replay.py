@@ -180,9 +180,7 @@ def replay_bag(bag: str | Path, robot: str, out_dir: str | Path, progress: bool 
                 if progress and (index % 20 == 0 or index == len(stamps) - 1):
                     _progress(index + 1, len(stamps), started)
             replay_wall = time.perf_counter() - replay_started  # the last cycle answered
-            end = time.monotonic() + 0.3  # let the last non-reference outputs in
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.02)
+            settle(executor, 0.3)  # let the last non-reference outputs in
         node.destroy_node()
     finally:
         if procs:

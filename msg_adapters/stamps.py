@@ -6,6 +6,8 @@ import struct
 
 from builtin_interfaces.msg import Time
 
+from ismpc_ros.core.errors import PlanError
+
 
 def seconds_to_ns(t_s: float) -> int:
     """Seconds to integer nanoseconds (rounded), the exact key of a control cycle."""
@@ -41,6 +43,13 @@ def serialized_stamp_ns(data: bytes) -> int:
 
     Little-endian CDR: a 4-byte encapsulation header, then stamp.sec (int32) and
     stamp.nanosec (uint32).
+
+    Raises:
+        PlanError: the buffer is shorter than its header.
+
     """
-    sec, nanosec = _CDR_STAMP.unpack_from(data, 4)
+    try:
+        sec, nanosec = _CDR_STAMP.unpack_from(data, 4)
+    except struct.error:
+        raise PlanError(f"message of {len(data)} bytes: shorter than its header") from None
     return sec * 1_000_000_000 + nanosec

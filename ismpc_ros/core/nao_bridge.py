@@ -140,6 +140,17 @@ def gait_reference(t_ns: int, delta_ns: int, positions_now: np.ndarray,
                          pair(p0, p1, 2), pair(v0, v1, 2), pair(p0, p1, 3), pair(v0, v1, 3))
 
 
+def gait_reference_of(sample: Any) -> GaitReference:
+    """The GaitReference of a decoded reference message (msg_adapters' ReferenceSample).
+
+    Raises:
+        KinematicsError: a non-finite value or a non-positive period.
+
+    """
+    return gait_reference(sample.t_ns, int(round(sample.delta_s * 1e9)), sample.positions_now,
+                          sample.velocities_now, sample.positions_next, sample.velocities_next)
+
+
 def reference_tables(com_height_m: float, ticks: list[dict[str, Any]]
                      ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The (4, 3) position and velocity tables (com, zmp, l_sole, r_sole) of closed-loop ticks.

@@ -160,7 +160,8 @@ class GaitGeneratorNode(Node):
         self.timer.stop()
         k = stamp_ns // self.delta_ns
         if k % self.markers_every == 0:
-            self.publish_visuals(t, state, solution, chosen_footsteps_to_path(plan, chosen, t))
+            self.publish_visuals(stamp_ns, state, solution,
+                                 chosen_footsteps_to_path(plan, chosen, t))
         if k % 20 == 0:
             values = dict(self.timer.summary())
             values.update({"qp_status": solution.status, "qp_failures": self.failures,
@@ -209,11 +210,11 @@ class GaitGeneratorNode(Node):
         self.pub_diag.publish(diagnostics("gait_generator_node", stamp_ns * 1e-9, False,
                                           "IS-MPC infeasible: ZMP held", values))
 
-    def publish_visuals(self, t: float, state, solution, footsteps: Path) -> None:
+    def publish_visuals(self, t_ns: int, state, solution, footsteps: Path) -> None:
         """Planned ZMP over the horizon and the RViz markers."""
         cfg = self.config
-        t_ns = seconds_to_ns(t)
-        delta_ns = seconds_to_ns(cfg.sampling_time_s)
+        t = t_ns * 1e-9
+        delta_ns = self.delta_ns
         self.pub_zmp_plan.publish(encode_path(t_ns, WORLD_FRAME, [
             (t_ns + (i + 1) * delta_ns, WORLD_FRAME, x, y)
             for i, (x, y) in enumerate(solution.zmp_trajectory_in_world.tolist())]))

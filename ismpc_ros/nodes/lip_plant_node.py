@@ -117,7 +117,7 @@ class LipPlantNode(Node):
         """Integrate [t_k, t_{k+1}) under the reference of cycle t_k (serialized)."""
         try:
             stamp = serialized_stamp_ns(msg)
-        except Exception:  # noqa: BLE001 - struct.error on a truncated buffer
+        except IsmpcError:
             self.get_logger().error("ignored a reference shorter than its header")
             return
         if stamp != self.t_ns or self.finished:
@@ -145,7 +145,7 @@ class LipPlantNode(Node):
             self.publish_diagnostics()
             self.finished = True
             return
-        if self.real_time_factor <= 0.0 or self._pacer is None or self._slot_missed:
+        if self._pacer is None or self._slot_missed:
             self._slot_missed = False
             self.publish_state()
         else:

@@ -36,7 +36,7 @@ from ismpc_ros.core.nao_bridge import (
     JointCommand,
     NaoBridge,
     StiffnessRamp,
-    gait_reference,
+    gait_reference_of,
 )
 from ismpc_ros.core.nao_ik import DEFAULT_COM_HEIGHT_OFFSET_M, NaoLegIk
 from ismpc_ros.core.nao_joints import DEFAULT_UPPER_BODY_POSTURE, nao_lola_command
@@ -44,7 +44,6 @@ from ismpc_ros.core.nao_model import load_nao_model
 from msg_adapters.joints import command_to_joint_state, joint_state_to_angles
 from msg_adapters.outputs import diagnostics
 from msg_adapters.references import cdr_to_reference
-from msg_adapters.stamps import seconds_to_ns
 
 from .common import (
     CYCLE_QOS,
@@ -120,9 +119,7 @@ class NaoBridgeNode(Node):
         """A gait reference: kept for the commands of [t_k, t_{k+1}]."""
         try:
             sample = cdr_to_reference(msg)
-            self.bridge.add_reference(gait_reference(
-                sample.t_ns, seconds_to_ns(sample.delta_s), sample.positions_now,
-                sample.velocities_now, sample.positions_next, sample.velocities_next))
+            self.bridge.add_reference(gait_reference_of(sample))
         except IsmpcError as exc:
             self.bad_references += 1
             self.get_logger().error(f"ignored reference: {exc}")
