@@ -14,6 +14,7 @@ import pytest
 import yaml
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from factories import shared_reference
 from geometry_msgs.msg import (
     Point,
     Pose,
@@ -49,16 +50,14 @@ from ismpc_ros.bag import (
     type_description_hash,
 )
 
-REPO = Path(__file__).resolve().parent.parent
 
 
 def _reference_dir() -> Path | None:
-    candidates = [os.environ.get("ISMPC_REFERENCE_BAGS"),
-                  REPO.parent / "shared" / "reference" / "bags", "/work/shared/reference/bags"]
-    for candidate in candidates:
-        if candidate and (Path(candidate) / "talker.mcap").is_file():
-            return Path(candidate)
-    return None
+    override = os.environ.get("ISMPC_REFERENCE_BAGS")
+    if override and (Path(override) / "talker.mcap").is_file():
+        return Path(override)
+    talker = shared_reference("bags/talker.mcap")
+    return talker.parent if talker.is_file() else None
 
 
 REFERENCE = _reference_dir()

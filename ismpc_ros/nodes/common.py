@@ -51,13 +51,7 @@ def declare_robot_config(node: Node) -> RobotConfig:
         default = list(spec.default) if spec.kind is list else spec.default
         if spec.kind is float:
             default = float(default)
-        try:
-            node.declare_parameter(spec.name, default, descriptor)
-        except Exception as exc:  # noqa: BLE001 - rclpy raises several types for bad values
-            reason = f"parameter '{spec.name}': {exc}"
-            node.get_logger().fatal(f"invalid parameters: {reason}")
-            raise NodeConfigError(2) from None
-        values[spec.name] = node.get_parameter(spec.name).value
+        values[spec.name] = _declare(node, spec.name, default, descriptor)
     try:
         return config_from_mapping(values)
     except ConfigError as exc:
@@ -75,12 +69,17 @@ def declare_float_parameter(node: Node, name: str, default: float, low: float, h
     """
     descriptor = ParameterDescriptor(description=description, floating_point_range=[
         FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)])
+    return float(_declare(node, name, float(default), descriptor))
+
+
+def _declare(node: Node, name: str, default: Any, descriptor: ParameterDescriptor) -> Any:
+    """Declare one parameter; its value, or NodeConfigError after logging what was wrong."""
     try:
-        node.declare_parameter(name, float(default), descriptor)
+        node.declare_parameter(name, default, descriptor)
     except Exception as exc:  # noqa: BLE001 - rclpy raises several types for bad values
         node.get_logger().fatal(f"invalid parameters: parameter '{name}': {exc}")
         raise NodeConfigError(2) from None
-    return float(node.get_parameter(name).value)
+    return node.get_parameter(name).value
 
 
 class CycleTimer:
