@@ -51,7 +51,6 @@ from ismpc_ros.bag import (
 )
 
 
-
 def _reference_dir() -> Path | None:
     override = os.environ.get("ISMPC_REFERENCE_BAGS")
     if override and (Path(override) / "talker.mcap").is_file():
