@@ -94,6 +94,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--require-recovery", action="store_true",
                      help="a push is withstood only if the walk is back to its commanded "
                           "velocity (+-0.05 m/s) over the last second")
+    rep.add_argument("--no-fast-zmp", action="store_true",
+                     help="skip the second pass of the STA rows with v_z_max = 2.5 m/s")
 
     fig = sub.add_parser("figures", help="draw the paper-like figures (Fig. 4, Fig. 6)")
     fig.add_argument("--out", default="doc/figures", metavar="DIR")
@@ -254,7 +256,8 @@ def main(argv: list[str] | None = None) -> int:
             overrides = parse_overrides(args.set)
             load_robot(SECTIONS[args.section]["robot"], overrides)
             report = reproduce(args.section, overrides, push_time_s=args.push_time,
-                               require_recovery=args.require_recovery, scan_step_n=args.scan)
+                               require_recovery=args.require_recovery, scan_step_n=args.scan,
+                               fast_zmp_pass=not args.no_fast_zmp)
             print(format_reproduction(report))
             if args.json:
                 Path(args.json).parent.mkdir(parents=True, exist_ok=True)

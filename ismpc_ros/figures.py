@@ -22,10 +22,9 @@ from .core.feasibility import conservative_estimate, feasibility_coefficients  #
 from .core.simulation import ClosedLoop, Push  # noqa: E402
 from .core.sta import STATUS_STEP_EARLY, StepTimingAdapter  # noqa: E402
 from .robots import load_robot  # noqa: E402
+from .sweep import FAST_ZMP_MPS  # noqa: E402
 
 PUSH = Push((97.5, -136.5), 2.7, 0.1)
-#: the ZMP transfer speed bound at which the Sect. V-B push is recovered [m/s]
-FAST_ZMP_MPS = 2.5
 
 
 def region_bounds(loop: ClosedLoop, adapter: StepTimingAdapter) -> tuple[np.ndarray, np.ndarray]:

@@ -186,40 +186,125 @@ PAPER_RANGES: dict[tuple[str, str, str], tuple[float, float]] = {
     ("V-B", "dcm-sta", "y"): (-31.2, 222.3),
 }
 
-#: what each section of the paper sweeps: robot, controllers, push time, footprint
+#: what each section of the paper sweeps: robot, controllers, push time, footprint, and the
+#: single push the section's figure shows, (force [N], the controllers that withstand it)
 SECTIONS: dict[str, dict[str, Any]] = {
     "V-A": {"robot": "hrp4", "controllers": ("ismpc-sta", "ismpc"), "push_time_s": 2.7,
-            "footprint_m": None},
+            "footprint_m": None, "figure_push": None},
     # d_z = 0.01 m mimics point feet for IS-MPC; the DCM method has point feet anyway. The push
     # comes at the start of a single support of IS-MPC with the left foot swinging.
     "V-B": {"robot": "hrp4", "controllers": ("ismpc-sta", "dcm-sta"), "push_time_s": 3.2,
-            "footprint_m": 0.01},
+            "footprint_m": 0.01, "figure_push": ("y", 226.2, ("ismpc-sta",))},
 }
 
+#: the ZMP speed of the second pass of `reproduce` [m/s]. The support-to-swing lateral pushes
+#: the paper withstands need a faster ZMP crossing after an early landing than its stated
+#: v_z_max = 1.5 m/s allows; 2.5 m/s is about the slowest for which every claim of Sect. V
+#: holds in our runs (README, "What limits the lateral pushes")
+FAST_ZMP_MPS = 2.5
 
-def reproduce(section: str, overrides: dict[str, object] | None = None,
-              workers: int = 2, push_time_s: float | None = None,
-              require_recovery: bool = False,
-              scan_step_n: float | None = None) -> dict[str, Any]:
-    """Sweep every controller and axis of a section of the paper; rows beside the paper's."""
-    setup = dict(SECTIONS[section])
-    if push_time_s is not None:
-        setup["push_time_s"] = push_time_s
+#: the only controllers whose runs depend on v_z_max (QP-STA's double support eps_t)
+ZMP_SPEED_CONTROLLERS = ("ismpc-sta",)
+
+
+def _section_rows(section: str, setup: dict[str, Any], overrides: dict[str, object],
+                  require_recovery: bool, scan_step_n: float | None, workers: int,
+                  controllers: tuple[str, ...]) -> list[dict[str, Any]]:
     rows = []
-    for controller in setup["controllers"]:
+    for controller in controllers:
         for axis in ("x", "y"):
             spec = SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
-                             setup["footprint_m"], tuple(sorted((overrides or {}).items())),
+                             setup["footprint_m"], tuple(sorted(overrides.items())),
                              require_recovery)
             result = sweep(spec, workers=workers, scan_step_n=scan_step_n)
             paper = PAPER_RANGES.get((section, controller, axis))
             rows.append({"controller": controller, "axis": axis,
                          "interval_n": result["interval_n"], "paper_n": paper,
                          "runs": len(result["runs"]), "wall_time_s": result["wall_time_s"]})
-    return {"section": section, "overrides": dict(overrides or {}), "rows": rows,
-            "push_time_s": setup["push_time_s"], "footprint_m": setup["footprint_m"],
-            "require_recovery": require_recovery, "scan_step_n": scan_step_n,
-            "ratios": _ratios(rows, setup["controllers"])}
+    return rows
+
+
+def _figure_push(setup: dict[str, Any], overrides: dict[str, object],
+                 require_recovery: bool) -> list[dict[str, Any]]:
+    """The single push of the section's figure, run once per controller."""
+    if setup["figure_push"] is None:
+        return []
+    axis, force, winners = setup["figure_push"]
+    out = []
+    for controller in setup["controllers"]:
+        spec = SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
+                         setup["footprint_m"], tuple(sorted(overrides.items())),
+                         require_recovery)
+        out.append({"controller": controller, "axis": axis, "force_n": force,
+                    "withstood": withstands(spec, force), "paper": controller in winners})
+    return out
+
+
+def claims(section: str, ratios: dict[str, Any],
+           figure_push: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The section's claims, each with whether our runs make it hold.
+
+    V-A: the range with STA is at least the paper's multiple of the range without it, on each
+    axis. V-B: IS-MPC + STA withstands a wider range than the DCM method on each axis, and the
+    figure's push is withstood by exactly the controllers the paper says.
+    """
+    out = []
+    for name, ratio in ratios.items():
+        controller, _, axis = name.partition(" ")
+        if section == "V-A":
+            text = f"range ratio {controller} {axis} at least the paper's"
+            holds = ratio["paper"] is not None and ratio["ours"] >= ratio["paper"]
+        else:
+            text = f"range ratio {controller} {axis} above 1"
+            holds = ratio["ours"] > 1.0
+        out.append({"claim": text, "holds": bool(holds), "ours": ratio["ours"],
+                    "paper": ratio["paper"]})
+    for run in figure_push:
+        verb = "withstands" if run["paper"] else "fails"
+        out.append({"claim": f"{run['controller']} {verb} the {run['axis']} push of "
+                             f"{run['force_n']:g} N",
+                    "holds": run["withstood"] == run["paper"],
+                    "ours": "withstood" if run["withstood"] else "fell",
+                    "paper": "withstood" if run["paper"] else "fell"})
+    return out
+
+
+def reproduce(section: str, overrides: dict[str, object] | None = None,
+              workers: int = 2, push_time_s: float | None = None,
+              require_recovery: bool = False,
+              scan_step_n: float | None = None,
+              fast_zmp_pass: bool = True) -> dict[str, Any]:
+    """Sweep every controller and axis of a section of the paper; rows beside the paper's.
+
+    With fast_zmp_pass (and no v_z_max override), the controllers that depend on v_z_max are
+    swept again with v_z_max = FAST_ZMP_MPS, and the report's "fast_zmp" holds that pass.
+    """
+    setup = dict(SECTIONS[section])
+    if push_time_s is not None:
+        setup["push_time_s"] = push_time_s
+    overrides = dict(overrides or {})
+    rows = _section_rows(section, setup, overrides, require_recovery, scan_step_n, workers,
+                         setup["controllers"])
+    ratios = _ratios(rows, setup["controllers"])
+    pushes = _figure_push(setup, overrides, require_recovery)
+    report: dict[str, Any] = {
+        "section": section, "overrides": overrides, "rows": rows,
+        "push_time_s": setup["push_time_s"], "footprint_m": setup["footprint_m"],
+        "require_recovery": require_recovery, "scan_step_n": scan_step_n,
+        "ratios": ratios, "figure_push": pushes, "claims": claims(section, ratios, pushes)}
+    if fast_zmp_pass and "zmp_velocity_max_mps" not in overrides:
+        fast = {**overrides, "zmp_velocity_max_mps": FAST_ZMP_MPS}
+        again = _section_rows(section, setup, fast, require_recovery, scan_step_n, workers,
+                              tuple(c for c in setup["controllers"]
+                                    if c in ZMP_SPEED_CONTROLLERS))
+        fresh = {(r["controller"], r["axis"]): r for r in again}
+        fast_rows = [fresh.get((r["controller"], r["axis"]), r) for r in rows]
+        fast_ratios = _ratios(fast_rows, setup["controllers"])
+        fast_pushes = _figure_push(setup, fast, require_recovery)
+        report["fast_zmp"] = {"zmp_velocity_max_mps": FAST_ZMP_MPS, "rows": fast_rows,
+                              "ratios": fast_ratios, "figure_push": fast_pushes,
+                              "claims": claims(section, fast_ratios, fast_pushes)}
+    return report
 
 
 def _ratios(rows: list[dict[str, Any]], controllers: tuple[str, ...]) -> dict[str, Any]:
@@ -238,20 +323,11 @@ def _ratios(rows: list[dict[str, Any]], controllers: tuple[str, ...]) -> dict[st
     return out
 
 
-def format_reproduction(report: dict[str, Any]) -> str:
-    """The comparison table of a reproduction."""
-    scan = report.get("scan_step_n")
-    method = (f"scan up from 0 N in {scan:g} N steps, then bisection to 1 N" if scan
-              else "bisection to 1 N in [0, 1000] N")
-    lines = [f"Sect. {report['section']} push ranges ({method}), push at "
-             f"{report['push_time_s']:g} s for 0.1 s"
-             + (f", d_z = {report['footprint_m']:g} m" if report["footprint_m"] else "")
-             + (", withstood = no failure and back to the commanded velocity"
-                if report.get("require_recovery") else "")
-             + (f", overrides {report['overrides']}" if report["overrides"] else ""),
-             f"  {'controller':<12}{'axis':<6}{'ours [N]':>22}{'paper [N]':>22}"
+def _table(rows: list[dict[str, Any]], ratios: dict[str, Any],
+           section_claims: list[dict[str, Any]]) -> list[str]:
+    lines = [f"  {'controller':<12}{'axis':<6}{'ours [N]':>22}{'paper [N]':>22}"
              f"{'min diff':>10}{'max diff':>10}"]
-    for row in report["rows"]:
+    for row in rows:
         lo, hi = row["interval_n"]
         paper = row["paper_n"]
         if paper:
@@ -262,8 +338,35 @@ def format_reproduction(report: dict[str, Any]) -> str:
             ptxt, dtxt = "-", ""
         lines.append(f"  {row['controller']:<12}{row['axis']:<6}{f'[{lo:.1f}, {hi:.1f}]':>22}"
                      f"{ptxt:>22} {dtxt}")
-    for name, ratio in report["ratios"].items():
+    for name, ratio in ratios.items():
         theirs = f"{ratio['paper']:.2f}" if ratio["paper"] else "-"
         lines.append(f"  range ratio {name}: ours {ratio['ours']:.2f}, paper {theirs}")
+    for claim in section_claims:
+        ours, paper = claim["ours"], claim["paper"]
+        if isinstance(ours, float):
+            ours, paper = f"{ours:.2f}", "-" if paper is None else f"{paper:.2f}"
+        lines.append(f"  claim {'holds' if claim['holds'] else 'FAILS'}: {claim['claim']} "
+                     f"(ours {ours}, paper {paper})")
+    return lines
+
+
+def format_reproduction(report: dict[str, Any]) -> str:
+    """The comparison tables of a reproduction, with the claims that hold and those that fail."""
+    scan = report.get("scan_step_n")
+    method = (f"scan up from 0 N in {scan:g} N steps, then bisection to 1 N" if scan
+              else "bisection to 1 N in [0, 1000] N")
+    lines = [f"Sect. {report['section']} push ranges ({method}), push at "
+             f"{report['push_time_s']:g} s for 0.1 s"
+             + (f", d_z = {report['footprint_m']:g} m" if report["footprint_m"] else "")
+             + (", withstood = no failure and back to the commanded velocity"
+                if report.get("require_recovery") else "")
+             + (f", overrides {report['overrides']}" if report["overrides"] else "")]
+    lines += _table(report["rows"], report["ratios"], report.get("claims", []))
+    fast = report.get("fast_zmp")
+    if fast:
+        names = ", ".join(ZMP_SPEED_CONTROLLERS)
+        lines.append(f"The same with v_z_max = {fast['zmp_velocity_max_mps']:g} m/s "
+                     f"(rows of {names} swept again; the others do not depend on it):")
+        lines += _table(fast["rows"], fast["ratios"], fast["claims"])
     lines.append("  (diff: how much wider (+) or narrower (-) our bound is than the paper's)")
     return "\n".join(lines)

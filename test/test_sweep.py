@@ -116,3 +116,61 @@ def test_the_lateral_limits_with_sta_are_set_by_the_zmp_transfer_speed():
     for spec, force in zip(cases, (226.2, -230.0)):
         assert not withstands(spec, force)
         assert withstands(replace(spec, overrides=fast), force)
+
+
+def fake_runs(monkeypatch, widths):
+    """Make reproduce's sweeps and single pushes synthetic: widths[(controller, fast)] [N]."""
+    import ismpc_ros.sweep as sweep_module
+
+    swept = []
+
+    def fake_sweep(spec, workers=2, scan_step_n=None):
+        fast = dict(spec.overrides).get("zmp_velocity_max_mps") == sweep_module.FAST_ZMP_MPS
+        swept.append((spec.controller, spec.axis, fast))
+        half = widths[(spec.controller, fast)] / 2.0
+        return {"interval_n": [-half, half], "runs": [], "wall_time_s": 0.0}
+
+    def fake_withstands(spec, force_n):
+        fast = dict(spec.overrides).get("zmp_velocity_max_mps") == sweep_module.FAST_ZMP_MPS
+        return abs(force_n) <= widths[(spec.controller, fast)] / 2.0
+
+    monkeypatch.setattr(sweep_module, "sweep", fake_sweep)
+    monkeypatch.setattr(sweep_module, "withstands", fake_withstands)
+    return swept
+
+
+def test_reproduce_checks_the_claims_of_v_b_and_sweeps_only_sta_again(monkeypatch):
+    from ismpc_ros.sweep import format_reproduction, reproduce
+
+    swept = fake_runs(monkeypatch, {("ismpc-sta", False): 400.0, ("ismpc-sta", True): 520.0,
+                                    ("dcm-sta", False): 460.0, ("dcm-sta", True): 9e9})
+    report = reproduce("V-B")
+    # the DCM rows do not depend on v_z_max: swept once, and copied into the second pass
+    assert sorted(swept) == sorted([("ismpc-sta", a, f) for a in "xy" for f in (False, True)]
+                                   + [("dcm-sta", a, False) for a in "xy"])
+    assert report["fast_zmp"]["rows"][2:] == report["rows"][2:]
+    verdicts = [c["holds"] for c in report["claims"]]
+    # 400 < 460 N on both axes; 226.2 N is beyond 200 N for IS-MPC + STA, within 230 N for DCM
+    assert verdicts == [False, False, False, False]
+    assert [c["holds"] for c in report["fast_zmp"]["claims"]] == [True, True, True, False]
+    text = format_reproduction(report)
+    assert text.count("claim FAILS") == 5 and text.count("claim holds") == 3
+    assert "ismpc-sta withstands the y push of 226.2 N (ours fell, paper withstood)" in text
+
+
+def test_reproduce_checks_the_v_a_ratios_against_the_papers(monkeypatch):
+    from ismpc_ros.sweep import PAPER_RANGES, reproduce
+
+    (sta_lo, sta_hi), (lo, hi) = (PAPER_RANGES[("V-A", c, "y")] for c in ("ismpc-sta", "ismpc"))
+    paper_y = (sta_hi - sta_lo) / (hi - lo)
+    swept = fake_runs(monkeypatch, {("ismpc", False): 200.0, ("ismpc-sta", False): 410.0,
+                                    ("ismpc-sta", True): 200.0 * paper_y})
+    report = reproduce("V-A")
+    assert report["figure_push"] == [] and len(swept) == 6
+    # 2.05 passes x (paper 2.01) and fails y (paper 2.08); exactly the paper's y ratio holds
+    assert [c["holds"] for c in report["claims"]] == [True, False]
+    assert report["fast_zmp"]["claims"][1]["holds"]
+    # an explicit v_z_max is the user's choice: no second pass
+    swept.clear()
+    report = reproduce("V-A", {"zmp_velocity_max_mps": 3.0})
+    assert "fast_zmp" not in report and len(swept) == 4
