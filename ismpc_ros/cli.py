@@ -15,6 +15,7 @@ from .controllers import CONTROLLERS, run_controller, with_footprint
 from .core.errors import ConfigError, IsmpcError
 from .core.simulation import Push
 from .robots import load_robot
+from .sweep import FAST_ZMP_MPS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -95,7 +96,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="a push is withstood only if the walk is back to its commanded "
                           "velocity (+-0.05 m/s) over the last second")
     rep.add_argument("--no-fast-zmp", action="store_true",
-                     help="skip the second pass of the STA rows with v_z_max = 2.5 m/s")
+                     help="skip the second pass of the STA rows with v_z_max = "
+                          f"{FAST_ZMP_MPS:g} m/s")
 
     fig = sub.add_parser("figures", help="draw the paper-like figures (Fig. 4, Fig. 6)")
     fig.add_argument("--out", default="doc/figures", metavar="DIR")

@@ -186,15 +186,17 @@ PAPER_RANGES: dict[tuple[str, str, str], tuple[float, float]] = {
     ("V-B", "dcm-sta", "y"): (-31.2, 222.3),
 }
 
-#: what each section of the paper sweeps: robot, controllers, push time, footprint, and the
-#: single push the section's figure shows, (force [N], the controllers that withstand it)
+#: what each section of the paper sweeps: robot, controllers, push time, footprint; what its
+#: range ratios claim ("paper": at least the paper's ratio, "wider": above 1); and the single
+#: push its figure shows, (axis, force [N], the controllers that withstand it)
 SECTIONS: dict[str, dict[str, Any]] = {
     "V-A": {"robot": "hrp4", "controllers": ("ismpc-sta", "ismpc"), "push_time_s": 2.7,
-            "footprint_m": None, "figure_push": None},
+            "footprint_m": None, "ratio_claim": "paper", "figure_push": None},
     # d_z = 0.01 m mimics point feet for IS-MPC; the DCM method has point feet anyway. The push
     # comes at the start of a single support of IS-MPC with the left foot swinging.
     "V-B": {"robot": "hrp4", "controllers": ("ismpc-sta", "dcm-sta"), "push_time_s": 3.2,
-            "footprint_m": 0.01, "figure_push": ("y", 226.2, ("ismpc-sta",))},
+            "footprint_m": 0.01, "ratio_claim": "wider",
+            "figure_push": ("y", 226.2, ("ismpc-sta",))},
 }
 
 #: the ZMP speed of the second pass of `reproduce` [m/s]. The support-to-swing lateral pushes
@@ -207,15 +209,19 @@ FAST_ZMP_MPS = 2.5
 ZMP_SPEED_CONTROLLERS = ("ismpc-sta",)
 
 
+def _section_spec(setup: dict[str, Any], controller: str, axis: str,
+                  overrides: dict[str, object], require_recovery: bool) -> SweepSpec:
+    return SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
+                     setup["footprint_m"], tuple(sorted(overrides.items())), require_recovery)
+
+
 def _section_rows(section: str, setup: dict[str, Any], overrides: dict[str, object],
                   require_recovery: bool, scan_step_n: float | None, workers: int,
                   controllers: tuple[str, ...]) -> list[dict[str, Any]]:
     rows = []
     for controller in controllers:
         for axis in ("x", "y"):
-            spec = SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
-                             setup["footprint_m"], tuple(sorted(overrides.items())),
-                             require_recovery)
+            spec = _section_spec(setup, controller, axis, overrides, require_recovery)
             result = sweep(spec, workers=workers, scan_step_n=scan_step_n)
             paper = PAPER_RANGES.get((section, controller, axis))
             rows.append({"controller": controller, "axis": axis,
@@ -224,34 +230,30 @@ def _section_rows(section: str, setup: dict[str, Any], overrides: dict[str, obje
     return rows
 
 
-def _figure_push(setup: dict[str, Any], overrides: dict[str, object],
-                 require_recovery: bool) -> list[dict[str, Any]]:
+def _figure_push(setup: dict[str, Any], overrides: dict[str, object], require_recovery: bool,
+                 controllers: tuple[str, ...]) -> list[dict[str, Any]]:
     """The single push of the section's figure, run once per controller."""
     if setup["figure_push"] is None:
         return []
     axis, force, winners = setup["figure_push"]
-    out = []
-    for controller in setup["controllers"]:
-        spec = SweepSpec(setup["robot"], controller, axis, setup["push_time_s"], 0.1,
-                         setup["footprint_m"], tuple(sorted(overrides.items())),
-                         require_recovery)
-        out.append({"controller": controller, "axis": axis, "force_n": force,
-                    "withstood": withstands(spec, force), "paper": controller in winners})
-    return out
+    return [{"controller": controller, "axis": axis, "force_n": force,
+             "withstood": withstands(_section_spec(setup, controller, axis, overrides,
+                                                   require_recovery), force),
+             "paper": controller in winners} for controller in controllers]
 
 
-def claims(section: str, ratios: dict[str, Any],
+def claims(ratio_claim: str, ratios: dict[str, Any],
            figure_push: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The section's claims, each with whether our runs make it hold.
+    """A section's claims, each with whether our runs make it hold.
 
-    V-A: the range with STA is at least the paper's multiple of the range without it, on each
-    axis. V-B: IS-MPC + STA withstands a wider range than the DCM method on each axis, and the
-    figure's push is withstood by exactly the controllers the paper says.
+    ratio_claim "paper" (V-A): each range ratio (with STA over without) is at least the
+    paper's; "wider" (V-B): each (IS-MPC + STA over DCM) is above 1. And the figure's push is
+    withstood by exactly the controllers the paper says.
     """
     out = []
     for name, ratio in ratios.items():
         controller, _, axis = name.partition(" ")
-        if section == "V-A":
+        if ratio_claim == "paper":
             text = f"range ratio {controller} {axis} at least the paper's"
             holds = ratio["paper"] is not None and ratio["ours"] >= ratio["paper"]
         else:
@@ -286,24 +288,28 @@ def reproduce(section: str, overrides: dict[str, object] | None = None,
     rows = _section_rows(section, setup, overrides, require_recovery, scan_step_n, workers,
                          setup["controllers"])
     ratios = _ratios(rows, setup["controllers"])
-    pushes = _figure_push(setup, overrides, require_recovery)
+    pushes = _figure_push(setup, overrides, require_recovery, setup["controllers"])
     report: dict[str, Any] = {
         "section": section, "overrides": overrides, "rows": rows,
         "push_time_s": setup["push_time_s"], "footprint_m": setup["footprint_m"],
         "require_recovery": require_recovery, "scan_step_n": scan_step_n,
-        "ratios": ratios, "figure_push": pushes, "claims": claims(section, ratios, pushes)}
+        "ratios": ratios, "figure_push": pushes,
+        "claims": claims(setup["ratio_claim"], ratios, pushes)}
     if fast_zmp_pass and "zmp_velocity_max_mps" not in overrides:
+        # only the controllers that depend on v_z_max run again; the others' results are kept
         fast = {**overrides, "zmp_velocity_max_mps": FAST_ZMP_MPS}
-        again = _section_rows(section, setup, fast, require_recovery, scan_step_n, workers,
-                              tuple(c for c in setup["controllers"]
-                                    if c in ZMP_SPEED_CONTROLLERS))
-        fresh = {(r["controller"], r["axis"]): r for r in again}
+        again = tuple(c for c in setup["controllers"] if c in ZMP_SPEED_CONTROLLERS)
+        fresh = {(r["controller"], r["axis"]): r
+                 for r in _section_rows(section, setup, fast, require_recovery, scan_step_n,
+                                        workers, again)}
         fast_rows = [fresh.get((r["controller"], r["axis"]), r) for r in rows]
+        fresh_pushes = {r["controller"]: r
+                        for r in _figure_push(setup, fast, require_recovery, again)}
+        fast_pushes = [fresh_pushes.get(r["controller"], r) for r in pushes]
         fast_ratios = _ratios(fast_rows, setup["controllers"])
-        fast_pushes = _figure_push(setup, fast, require_recovery)
         report["fast_zmp"] = {"zmp_velocity_max_mps": FAST_ZMP_MPS, "rows": fast_rows,
                               "ratios": fast_ratios, "figure_push": fast_pushes,
-                              "claims": claims(section, fast_ratios, fast_pushes)}
+                              "claims": claims(setup["ratio_claim"], fast_ratios, fast_pushes)}
     return report
 
 

@@ -30,8 +30,7 @@ def ours():
 
 @pytest.fixture(scope="module")
 def public():
-    if not PUBLIC_NAO_URDF.is_file():
-        pytest.skip(f"{PUBLIC_NAO_URDF} not found")
+    """The public model; every test that takes it is marked needs_public_nao_urdf."""
     return load_nao_model(PUBLIC_NAO_URDF)
 
 
@@ -118,6 +117,7 @@ def test_leg_vector_round_trip(ours):
 
 # ------------------------------------------------------------------------------ public URDF
 
+@needs_public_nao_urdf
 def test_total_mass_matches_the_public_description(ours, public):
     masses = [float(m.get("value")) for m in ET.parse(PUBLIC_NAO_URDF).getroot().iter("mass")]
     assert sum(masses) == pytest.approx(5.305402, abs=1e-9)
