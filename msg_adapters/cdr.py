@@ -11,21 +11,23 @@ to the end of that header, strings as a uint32 length counting a trailing NUL th
 sequences as a uint32 count then the elements, fixed arrays as their elements only.
 
 Every decoder reads any valid message of its type (any frame names, any number of poses, either
-byte order); a truncated or malformed buffer raises :class:`CdrError` (a PlanError: the nodes
-already reject bad plans with it). Encoders write little-endian CDR, which rclpy and every
-rmw accept as the serialized form of the type. Tests compare both directions with rclpy's own
-serialization, message by message (decoded, never byte by byte).
+byte order); a truncated or malformed buffer (a length prefix beyond the buffer, a string that
+is not NUL-terminated UTF-8, a stamp whose nanosec is not below 1e9, an encapsulation other
+than plain CDR) raises :class:`~msg_adapters.errors.CdrError` (a MessageError and a PlanError:
+the nodes reject bad plans with it) naming the field. The values themselves (finite, in range)
+are checked by the adapters that turn them into core data. Encoders write little-endian CDR,
+which rclpy and every rmw accept as the serialized form of the type. Tests compare both
+directions with rclpy's own serialization, message by message (decoded, never byte by byte).
 """
 
 from __future__ import annotations
 
-import math
 import struct
 from collections.abc import Sequence
 
 import numpy as np
 
-from ismpc_ros.core.errors import PlanError
+from .errors import CdrError, check_floats, check_stamp_ns
 
 #: encapsulation headers: plain CDR little endian and big endian (XCDR1)
 CDR_LE = b"\x00\x01\x00\x00"
@@ -35,93 +37,103 @@ _ORIGIN = 4  # alignment is relative to the end of the encapsulation header
 _NS = 1_000_000_000
 
 
-class CdrError(PlanError):
-    """A serialized message that is truncated, malformed, or in an unsupported encoding."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(f"serialized message: {reason}")
-
-
 class CdrReader:
-    """Sequential reader of one CDR buffer."""
+    """Sequential reader of one CDR buffer of message type `kind` (named in the errors)."""
 
-    __slots__ = ("data", "pos", "_e", "_u32", "_i32", "_f64")
+    __slots__ = ("data", "pos", "kind", "_e", "_u32", "_stamp")
 
-    def __init__(self, data: bytes) -> None:
+    def __init__(self, data: bytes, kind: str) -> None:
+        self.kind = kind
         if len(data) < _ORIGIN:
-            raise CdrError(f"{len(data)} bytes, shorter than the encapsulation header")
+            raise CdrError(f"{kind} encapsulation", bytes(data),
+                           f"{len(data)} bytes, shorter than the 4-byte encapsulation header")
         head = bytes(data[:2])
         if head == CDR_LE[:2]:
             e = "<"
         elif head == CDR_BE:
             e = ">"
         else:
-            raise CdrError(f"unsupported encapsulation {head.hex()} (plain CDR expected)")
+            raise CdrError(f"{kind} encapsulation", head.hex(),
+                           "unsupported (plain CDR, 0001 or 0000, expected)")
         self.data = data
         self.pos = _ORIGIN
         self._e = e
         self._u32 = struct.Struct(e + "I")
-        self._i32 = struct.Struct(e + "i")
-        self._f64 = struct.Struct(e + "d")
+        self._stamp = struct.Struct(e + "iI")
+
+    def truncated(self, field: str, size: int) -> CdrError:
+        """The error of a field of `size` bytes that does not fit at the current position."""
+        return CdrError(f"{self.kind} {field}", None,
+                        f"truncated: {size} bytes from byte {self.pos}, the message ends at "
+                        f"byte {len(self.data)}")
 
     def align(self, size: int) -> None:
         """Skip the padding before a primitive of `size` bytes."""
         self.pos += (-(self.pos - _ORIGIN)) % size
 
-    def u32(self) -> int:
+    def u32(self, field: str) -> int:
         """An unsigned 32-bit integer."""
         self.align(4)
         try:
             (value,) = self._u32.unpack_from(self.data, self.pos)
         except struct.error:
-            raise CdrError(f"truncated at byte {self.pos}") from None
+            raise self.truncated(field, 4) from None
         self.pos += 4
         return value
 
-    def stamp_ns(self) -> int:
-        """A builtin_interfaces/Time (or Duration) as integer nanoseconds."""
+    def stamp_ns(self, field: str) -> int:
+        """A builtin_interfaces/Time (or Duration) as integer nanoseconds (nanosec < 1e9)."""
         self.align(4)
         try:
-            (sec,) = self._i32.unpack_from(self.data, self.pos)
-            (nanosec,) = self._u32.unpack_from(self.data, self.pos + 4)
+            sec, nanosec = self._stamp.unpack_from(self.data, self.pos)
         except struct.error:
-            raise CdrError(f"truncated at byte {self.pos}") from None
+            raise self.truncated(field, 8) from None
+        if nanosec >= _NS:
+            raise CdrError(f"{self.kind} {field}.nanosec", nanosec, "must be below 1e9")
         self.pos += 8
         return sec * _NS + nanosec
 
-    def string(self) -> str:
+    def string(self, field: str) -> str:
         """A string (its length counts the trailing NUL)."""
-        length = self.u32()
+        length = self.u32(field)
         end = self.pos + length
         if length < 1 or end > len(self.data):
-            raise CdrError(f"bad string length {length} at byte {self.pos - 4}")
-        raw = bytes(self.data[self.pos:end - 1])
-        self.pos = end
+            raise CdrError(f"{self.kind} {field}", length,
+                           f"bad string length at byte {self.pos - 4} (counting its NUL; "
+                           f"{len(self.data) - self.pos} bytes left)")
+        if self.data[end - 1]:
+            raise CdrError(f"{self.kind} {field}", bytes(self.data[self.pos:end]),
+                           "string not terminated by a NUL")
+        start, self.pos = self.pos, end
         try:
-            return raw.decode("utf-8")
+            return str(self.data[start:end - 1], "utf-8")
         except UnicodeDecodeError:
-            raise CdrError("a string is not UTF-8") from None
+            raise CdrError(f"{self.kind} {field}", bytes(self.data[start:end - 1]),
+                           "not UTF-8") from None
 
-    def doubles(self, count: int) -> tuple[float, ...]:
+    def doubles(self, count: int, field: str) -> tuple[float, ...]:
         """`count` consecutive float64 values."""
         self.align(8)
         try:
             values = struct.unpack_from(f"{self._e}{count}d", self.data, self.pos)
         except struct.error:
-            raise CdrError(f"truncated at byte {self.pos}") from None
+            raise self.truncated(field, 8 * count) from None
         self.pos += 8 * count
         return values
 
-    def count(self, element_min_bytes: int) -> int:
+    def count(self, element_min_bytes: int, field: str) -> int:
         """A sequence length, checked against the bytes left."""
-        n = self.u32()
-        if n * element_min_bytes > len(self.data) - self.pos:
-            raise CdrError(f"a sequence of {n} elements does not fit in the message")
+        n = self.u32(field)
+        left = len(self.data) - self.pos
+        if n * element_min_bytes > left:
+            raise CdrError(f"{self.kind} {field}", n,
+                           f"a sequence of elements of at least {element_min_bytes} bytes "
+                           f"does not fit in the {left} bytes left")
         return n
 
-    def header(self) -> tuple[int, str]:
+    def header(self, field: str = "header") -> tuple[int, str]:
         """A std_msgs/Header: (stamp [ns], frame_id)."""
-        return self.stamp_ns(), self.string()
+        return self.stamp_ns(field + ".stamp"), self.string(field + ".frame_id")
 
 
 class CdrWriter:
@@ -185,32 +197,53 @@ def decode_path(data: bytes) -> tuple[int, str, list[PathPose]]:
         CdrError: truncated or malformed.
 
     """
-    r = CdrReader(data)
+    r = CdrReader(data, _PATH)
     stamp, frame = r.header()
-    count = r.count(4 + 4 + 4 + 56)
+    count = r.count(4 + 4 + 4 + 56, "poses")
     # the hot loop of every timed plan, inlined: stamp, frame_id, then 7 doubles aligned to 8
     e = r._e
     head = struct.Struct(e + "iII")
     seven = struct.Struct(e + "7d")
+    size = len(data)
     pos = r.pos + (-(r.pos - _ORIGIN)) % 4
     poses = []
+    i = 0
     try:
-        for _ in range(count):
+        for i in range(count):
             sec, nanosec, length = head.unpack_from(data, pos)
             pos += 12
             end = pos + length
-            if length < 1 or end > len(data):
-                raise CdrError(f"bad string length {length} at byte {pos - 4}")
-            pose_frame = bytes(data[pos:end - 1]).decode("utf-8")
+            # one test for the usual case; _bad_pose tells which part failed
+            if length < 1 or end > size or nanosec >= _NS or data[end - 1]:
+                raise _bad_pose(data, i, pos, nanosec, length)
+            pose_frame = str(data[pos:end - 1], "utf-8")  # bytes-like: no copy to bytes
             pos = end + (-(end - _ORIGIN)) % 8
             values = seven.unpack_from(data, pos)
             pos += 56 + (-(pos + 56 - _ORIGIN)) % 4
             poses.append((sec * _NS + nanosec, pose_frame, values[:3], values[3:]))
     except struct.error:
-        raise CdrError(f"truncated at byte {pos}") from None
+        raise CdrError(f"{_PATH} poses[{i}]", None,
+                       f"truncated: the message ends at byte {size}") from None
     except UnicodeDecodeError:
-        raise CdrError("a string is not UTF-8") from None
+        raise CdrError(f"{_PATH} poses[{i}].header.frame_id", bytes(data[pos:end - 1]),
+                       "not UTF-8") from None
     return stamp, frame, poses
+
+
+_PATH = "nav_msgs/Path"
+
+
+def _bad_pose(data: bytes, i: int, pos: int, nanosec: int, length: int) -> CdrError:
+    """The error of pose i, whose frame_id string starts at byte pos."""
+    field = f"{_PATH} poses[{i}].header"
+    if nanosec >= _NS:
+        return CdrError(f"{field}.stamp.nanosec", nanosec, "must be below 1e9")
+    if length < 1 or pos + length > len(data):
+        return CdrError(f"{field}.frame_id", length,
+                        f"bad string length at byte {pos - 4} (counting its NUL; "
+                        f"{len(data) - pos} bytes left)")
+    return CdrError(f"{field}.frame_id", bytes(data[pos:pos + length]),
+                    "string not terminated by a NUL")
 
 
 def encode_path(stamp_ns: int, frame_id: str,
@@ -229,7 +262,7 @@ def restamp(data: bytes | bytearray, stamp_ns: int) -> bytes:
     """The same little-endian message with another header stamp (bytes 4-11)."""
     out = bytearray(data)
     if bytes(out[:2]) != CDR_LE[:2]:
-        raise CdrError("restamp needs little-endian CDR")
+        raise CdrError("encapsulation", bytes(out[:2]).hex(), "restamp needs little-endian CDR")
     sec, nanosec = divmod(int(stamp_ns), _NS)
     struct.pack_into("<iI", out, _ORIGIN, sec, nanosec)
     return bytes(out)
@@ -257,20 +290,25 @@ def decode_odometry(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     """(t_k [ns], CoM position (x, y), CoM velocity (x, y)) of a serialized nav_msgs/Odometry.
 
     Raises:
-        CdrError: truncated, malformed, or a non-finite state.
+        CdrError: truncated, malformed, a stamp out of range, or a state that is not finite
+            or beyond MAX_ABS_SI_VALUE.
 
     """
-    r = CdrReader(data)
+    r = CdrReader(data, _ODOMETRY)
     stamp, _ = r.header()
-    r.string()  # child_frame_id
-    pose = r.doubles(7)
-    r.doubles(36)
-    twist = r.doubles(6)
+    r.string("child_frame_id")
+    pose = r.doubles(7, "pose.pose")
+    r.pos += 8 * 36  # pose.covariance, not used (doubles, so no padding after it)
+    twist = r.doubles(6, "twist.twist")
+    check_stamp_ns(stamp, f"{_ODOMETRY} header.stamp", CdrError)
     position = (pose[0], pose[1])
     velocity = (twist[0], twist[1])
-    if not all(math.isfinite(v) for v in (*position, *velocity)):
-        raise PlanError("the measured CoM state is not finite")
+    check_floats(position, f"{_ODOMETRY} pose.pose.position (x, y)", CdrError)
+    check_floats(velocity, f"{_ODOMETRY} twist.twist.linear (x, y)", CdrError)
     return stamp, np.array(position), np.array(velocity)
+
+
+_ODOMETRY = "nav_msgs/Odometry"
 
 
 # --- trajectory_msgs/MultiDOFJointTrajectory ----------------------------------------------------
@@ -311,16 +349,24 @@ def decode_multidof(data: bytes) -> tuple[int, str, list[str], list[tuple[
         CdrError: truncated or malformed.
 
     """
-    r = CdrReader(data)
+    r = CdrReader(data, _MULTIDOF)
     stamp, frame = r.header()
-    names = [r.string() for _ in range(r.count(5))]
+    names = [r.string("joint_names[]") for _ in range(r.count(5, "joint_names"))]
     points = []
-    for _ in range(r.count(16)):
-        transforms = [r.doubles(7)[:3] for _ in range(r.count(56))]
-        velocities = [r.doubles(6)[:3] for _ in range(r.count(48))]
-        for _ in range(r.count(48)):
-            r.doubles(6)  # accelerations, not used
-        from_start = r.stamp_ns()
-        points.append((np.array(transforms, dtype=float).reshape(-1, 3),
-                       np.array(velocities, dtype=float).reshape(-1, 3), from_start))
+    for _ in range(r.count(20, "points")):
+        # a sequence of n Transforms (Twists) is 7n (6n) consecutive doubles: one unpack each
+        n = r.count(56, "points[].transforms")
+        transforms = r.doubles(7 * n, "points[].transforms") if n else ()
+        m = r.count(48, "points[].velocities")
+        velocities = r.doubles(6 * m, "points[].velocities") if m else ()
+        accelerations = r.count(48, "points[].accelerations")
+        if accelerations:  # not used: skipped (an empty sequence has no padding)
+            r.align(8)
+            r.pos += 48 * accelerations
+        from_start = r.stamp_ns("points[].time_from_start")
+        points.append((np.array(transforms, dtype=float).reshape(n, 7)[:, :3],
+                       np.array(velocities, dtype=float).reshape(m, 6)[:, :3], from_start))
     return stamp, frame, names, points
+
+
+_MULTIDOF = "trajectory_msgs/MultiDOFJointTrajectory"
