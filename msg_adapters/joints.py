@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 from sensor_msgs.msg import JointState
 
-from ismpc_ros.core.errors import KinematicsError
 from ismpc_ros.core.nao_joints import JOINT_STATE_NAMES
 
+from .errors import MAX_ABS_SI_VALUE, MessageError
 from .stamps import ns_to_time
 
 
@@ -26,13 +25,24 @@ def command_to_joint_state(t_ns: int, positions: Mapping[str, float],
 
 
 def joint_state_to_angles(msg: JointState) -> dict[str, float]:
-    """name -> position of a JointState (finite entries only).
+    """name -> position [rad] of a JointState (usable entries only).
+
+    An entry that is not finite or beyond MAX_ABS_SI_VALUE is left out (a driver may report
+    NaN for a joint it does not measure), not rejected.
 
     Raises:
-        KinematicsError: names and positions of different lengths.
+        MessageError: no name, a name given twice, or names and positions of different
+            lengths.
 
     """
-    if len(msg.name) != len(msg.position):
-        raise KinematicsError(f"{len(msg.name)} names but {len(msg.position)} positions",
-                              "joint_states")
-    return {name: float(p) for name, p in zip(msg.name, msg.position) if math.isfinite(p)}
+    names, positions = msg.name, msg.position
+    if not names:
+        raise MessageError("sensor_msgs/JointState name", [], "no joint")
+    if len(names) != len(positions):
+        raise MessageError("sensor_msgs/JointState position", len(positions),
+                           f"values for {len(names)} names: one per name expected")
+    if len(set(names)) != len(names):
+        twice = next(name for i, name in enumerate(names) if name in names[:i])
+        raise MessageError("sensor_msgs/JointState name", twice, "named twice")
+    return {name: float(p) for name, p in zip(names, positions)
+            if -MAX_ABS_SI_VALUE <= p <= MAX_ABS_SI_VALUE}  # False for NaN

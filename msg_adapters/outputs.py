@@ -13,6 +13,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ismpc_ros.core.footsteps import FootstepPlan
 
 from .cdr import decode_path, encode_path
+from .errors import MAX_ABS_SI_VALUE, CdrError, MessageError, check_array, check_floats
 from .plans import SOLE_FRAMES, WORLD_FRAME, _pose
 from .stamps import seconds_to_ns, seconds_to_time
 
@@ -45,20 +46,42 @@ def chosen_footsteps_to_cdr(plan: FootstepPlan, chosen_in_world: np.ndarray,
 
 
 def first_chosen_footstep_cdr(data: bytes) -> tuple[float, float] | None:
-    """first_chosen_footstep of a serialized chosen-footsteps message."""
+    """first_chosen_footstep of a serialized chosen-footsteps message.
+
+    Raises:
+        CdrError: (a MessageError) a malformed buffer, or as first_chosen_footstep.
+
+    """
     _, _, poses = decode_path(data)
-    if len(poses) < 3:
-        return None
-    x, y, _ = poses[2][2]
-    return float(x), float(y)
+    return _first_chosen(len(poses), poses[2][2] if len(poses) > 2 else (), CdrError)
 
 
 def first_chosen_footstep(path: Path) -> tuple[float, float] | None:
-    """x_f^1 of a chosen-footsteps message (None if it holds none)."""
-    if len(path.poses) < 3:
+    """x_f^1 of a chosen-footsteps message (None if it holds none).
+
+    Raises:
+        MessageError: fewer than the two realized footsteps j = -1, 0, or x_f^1 not finite or
+            beyond MAX_ABS_SI_VALUE.
+
+    """
+    poses = path.poses
+    xy = (poses[2].pose.position.x, poses[2].pose.position.y) if len(poses) > 2 else ()
+    return _first_chosen(len(poses), xy, MessageError)
+
+
+def _first_chosen(count: int, position: Sequence[float],
+                  error: type[MessageError]) -> tuple[float, float] | None:
+    """x_f^1, checked, of a chosen-footsteps message of `count` poses (None if count is 2)."""
+    if count < 3:
+        if count < 2:
+            raise error("nav_msgs/Path poses", count,
+                        "the chosen footsteps start with the realized footsteps j = -1, 0")
         return None
-    p = path.poses[2].pose.position
-    return float(p.x), float(p.y)
+    x, y = float(position[0]), float(position[1])
+    if not (-MAX_ABS_SI_VALUE <= x <= MAX_ABS_SI_VALUE
+            and -MAX_ABS_SI_VALUE <= y <= MAX_ABS_SI_VALUE):  # False for NaN
+        check_floats((x, y), "nav_msgs/Path poses[2].pose.position (x, y)", error)
+    return x, y
 
 
 def region_to_polygon(bounds: Sequence[float], cycle_time_s: float,
@@ -74,10 +97,18 @@ def region_to_polygon(bounds: Sequence[float], cycle_time_s: float,
 
 
 def polygon_to_region(msg: PolygonStamped) -> tuple[float, float, float, float]:
-    """(x_u^m, x_u^M, y_u^m, y_u^M) of a region polygon."""
-    xs = [p.x for p in msg.polygon.points]
-    ys = [p.y for p in msg.polygon.points]
-    return min(xs), max(xs), min(ys), max(ys)
+    """(x_u^m, x_u^M, y_u^m, y_u^M) of a region polygon.
+
+    Raises:
+        MessageError: no point, or a coordinate not finite or beyond MAX_ABS_SI_VALUE.
+
+    """
+    xy = np.array([(p.x, p.y) for p in msg.polygon.points], dtype=float).reshape(-1, 2)
+    check_array(xy, "geometry_msgs/PolygonStamped polygon.points",
+                entry_field=lambda where: f"geometry_msgs/PolygonStamped polygon.points"
+                                          f"[{where[0]}].{'xy'[where[1]]}")
+    (xmin, ymin), (xmax, ymax) = xy.min(axis=0).tolist(), xy.max(axis=0).tolist()
+    return xmin, xmax, ymin, ymax
 
 
 def _marker(ns: str, marker_id: int, kind: int, stamp, frame_id: str, rgba) -> Marker:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 
@@ -26,7 +25,8 @@ from ismpc_ros.core.errors import PlanError
 from ismpc_ros.core.footsteps import LEFT, RIGHT, FootstepPlan, make_plan
 
 from .cdr import decode_path, encode_path
-from .stamps import ns_to_time, seconds_to_ns, seconds_to_time, time_to_ns
+from .errors import MAX_ABS_SI_VALUE, MAX_STAMP_NS
+from .stamps import checked_time_ns, ns_to_time, seconds_to_ns, seconds_to_time
 
 SOLE_FRAMES = {LEFT: "l_sole", RIGHT: "r_sole"}
 SIDES = {frame: side for side, frame in SOLE_FRAMES.items()}
@@ -43,7 +43,7 @@ def side_of_frame(frame_id: str, index: int | None = None) -> int:
     try:
         return SIDES[frame_id]
     except KeyError:
-        raise PlanError(f"frame_id '{frame_id}' is neither 'l_sole' nor 'r_sole'",
+        raise PlanError(f"frame_id {frame_id!r} is neither 'l_sole' nor 'r_sole'",
                         index) from None
 
 
@@ -77,23 +77,38 @@ def path_to_plan(path: Path) -> FootstepPlan:
 
     Raises:
         PlanError: odd number of poses, fewer than two footsteps, mismatched pairs, bad frames,
-            non-finite values or non-increasing timestamps.
+            non-finite or huge values, non-increasing timestamps.
+        MessageError: a stamp whose nanosec is not below 1e9, or out of range.
 
     """
-    return _timed_plan([(time_to_ns(p.header.stamp), p.header.frame_id, p.pose.position.x,
-                         p.pose.position.y) for p in path.poses])
+    return _timed_plan([(checked_time_ns(p.header.stamp, "poses[].header.stamp", signed=True),
+                         p.header.frame_id, p.pose.position.x, p.pose.position.y)
+                        for p in path.poses])
 
 
 def _timed_plan(poses: Sequence[tuple[int, str, float, float]]) -> FootstepPlan:
-    """The FootstepPlan of a timed plan's poses (stamp [ns], sole frame, x, y)."""
+    """The FootstepPlan of a timed plan's poses (stamp [ns], sole frame, x, y).
+
+    make_plan checks the rest (finite, times increasing, double supports within their steps);
+    here the pairing, the sole frames and the ranges (MAX_ABS_SI_VALUE [m], MAX_STAMP_NS).
+    """
     if len(poses) % 2 or len(poses) < 4:
         raise PlanError(f"a timed plan holds pairs of poses for j = -1, 0, ...; got {len(poses)}")
+    # increasing times (make_plan checks them) lie between the first one and the last one
+    first_ns, last_ns = poses[0][0], poses[-1][0]
+    if not (-MAX_STAMP_NS <= first_ns and last_ns <= MAX_STAMP_NS):
+        raise PlanError(f"times {first_ns} ns to {last_ns} ns beyond +-{MAX_STAMP_NS:.0e} ns")
     positions, sides, starts, ends = [], [], [], []
     for i in range(0, len(poses), 2):
         touch, full = poses[i], poses[i + 1]
         if touch[1] != full[1]:
             raise PlanError("the two poses of a footstep name different soles", i // 2 - 1)
-        positions.append((touch[2], touch[3]))
+        x, y = touch[2], touch[3]
+        if not (-MAX_ABS_SI_VALUE <= x <= MAX_ABS_SI_VALUE
+                and -MAX_ABS_SI_VALUE <= y <= MAX_ABS_SI_VALUE):  # False for NaN
+            raise PlanError(f"position ({x}, {y}) is not finite or beyond "
+                            f"+-{MAX_ABS_SI_VALUE:g} m", i // 2 - 1)
+        positions.append((x, y))
         sides.append(side_of_frame(touch[1], i // 2 - 1))
         starts.append(touch[0] * 1e-9)
         ends.append(full[0] * 1e-9)
@@ -116,7 +131,7 @@ def cdr_to_plan(data: bytes) -> FootstepPlan:
     """The FootstepPlan of a serialized timed plan (nav_msgs/Path), decoded directly.
 
     Raises:
-        PlanError: as path_to_plan, or a malformed buffer (CdrError).
+        PlanError: as path_to_plan, or a malformed buffer (CdrError, also a MessageError).
 
     """
     _, _, poses = decode_path(data)
@@ -124,8 +139,13 @@ def cdr_to_plan(data: bytes) -> FootstepPlan:
 
 
 def cycle_time_ns(msg) -> int:
-    """The control cycle t_k of a stamped message [ns]."""
-    return time_to_ns(msg.header.stamp)
+    """The control cycle t_k of a stamped message [ns].
+
+    Raises:
+        MessageError: a stamp whose nanosec is not below 1e9, or out of range.
+
+    """
+    return checked_time_ns(msg.header.stamp, "header.stamp")
 
 
 def candidates_to_path(footsteps: Sequence[CandidateFootstep],
@@ -148,17 +168,21 @@ def path_to_candidates(path: Path, double_support_ratio: float,
     ratio * last_step_duration_s.
 
     Raises:
-        PlanError: empty plan, bad frames, non-finite positions, non-increasing timestamps.
+        PlanError: empty plan, bad frames, positions not finite or beyond MAX_ABS_SI_VALUE,
+            non-increasing timestamps.
+        MessageError: a stamp whose nanosec is not below 1e9, or out of range.
 
     """
     if not path.poses:
         raise PlanError("the footstep plan holds no footstep")
-    times = [time_to_ns(p.header.stamp) * 1e-9 for p in path.poses]
+    times = [checked_time_ns(p.header.stamp, f"poses[{j}].header.stamp", signed=True) * 1e-9
+             for j, p in enumerate(path.poses)]
     out = []
     for j, pose in enumerate(path.poses):
         x, y = pose.pose.position.x, pose.pose.position.y
-        if not (np.isfinite(x) and np.isfinite(y)):
-            raise PlanError(f"position ({x}, {y}) is not finite", j)
+        if not (abs(x) <= MAX_ABS_SI_VALUE and abs(y) <= MAX_ABS_SI_VALUE):  # False for NaN
+            raise PlanError(f"position ({x}, {y}) is not finite or beyond "
+                            f"+-{MAX_ABS_SI_VALUE:g} m", j)
         if j > 0 and not times[j] > times[j - 1]:
             raise PlanError(f"timestamp {times[j]:.6f} s does not follow {times[j - 1]:.6f} s "
                             "(timestamps must increase)", j)

@@ -7,6 +7,7 @@ linear velocities; the ZMP velocity is the IS-MPC input held over [t_k, t_{k+1})
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,10 +15,9 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Transform, Twist
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from ismpc_ros.core.errors import PlanError
-
 from .cdr import decode_multidof, encode_multidof
-from .stamps import seconds_to_ns, seconds_to_time, time_to_ns
+from .errors import CdrError, MessageError, check_array, check_stamp_ns
+from .stamps import checked_time_ns, seconds_to_ns, seconds_to_time
 
 JOINTS = ("com", "zmp", "l_sole", "r_sole")
 
@@ -86,42 +86,72 @@ def cdr_to_reference(data: bytes) -> ReferenceSample:
     """The sample of a serialized reference message, decoded directly.
 
     Raises:
-        PlanError: as msg_to_reference, or a malformed buffer (CdrError).
+        CdrError: (a MessageError) a malformed buffer, or as msg_to_reference.
 
     """
     stamp, _, names, points = decode_multidof(data)
-    if tuple(names) != JOINTS or len(points) != 2:
-        raise PlanError(f"a reference names joints {JOINTS} at two instants; got "
-                        f"{list(names)} at {len(points)}")
-    tables = []
-    for translations, velocities, _ in points:
-        if len(translations) != 4 or len(velocities) != 4:
-            raise PlanError("a reference point needs a transform and a velocity per joint")
-        tables += [translations, velocities]
-    if not all(np.all(np.isfinite(t)) for t in tables):
-        raise PlanError("the reference is not finite")
-    return ReferenceSample(stamp, points[1][2] * 1e-9, *tables)
+    return _sample(stamp, names, points, CdrError)
 
 
 def msg_to_reference(msg: MultiDOFJointTrajectory) -> ReferenceSample:
     """The sample of a reference message.
 
     Raises:
-        PlanError: other joints, not two points, or non-finite values.
+        MessageError: other joints, not two points (at 0 and at delta > 0), not a transform and
+            a velocity per joint, a value not finite or beyond MAX_ABS_SI_VALUE, a stamp out of
+            range.
 
     """
-    if tuple(msg.joint_names) != JOINTS or len(msg.points) != 2:
-        raise PlanError(f"a reference names joints {JOINTS} at two instants; got "
-                        f"{list(msg.joint_names)} at {len(msg.points)}")
-    tables = []
-    for point in msg.points:
-        if len(point.transforms) != 4 or len(point.velocities) != 4:
-            raise PlanError("a reference point needs a transform and a velocity per joint")
-        tables.append(np.array([[t.translation.x, t.translation.y, t.translation.z]
-                                for t in point.transforms]))
-        tables.append(np.array([[v.linear.x, v.linear.y, v.linear.z] for v in point.velocities]))
-    if not all(np.all(np.isfinite(t)) for t in tables):
-        raise PlanError("the reference is not finite")
-    d = msg.points[1].time_from_start
-    delta = d.sec + d.nanosec * 1e-9
-    return ReferenceSample(time_to_ns(msg.header.stamp), delta, *tables)
+    points = []
+    for i, point in enumerate(msg.points):
+        points.append((
+            np.array([[t.translation.x, t.translation.y, t.translation.z]
+                      for t in point.transforms], dtype=float).reshape(-1, 3),
+            np.array([[v.linear.x, v.linear.y, v.linear.z] for v in point.velocities],
+                     dtype=float).reshape(-1, 3),
+            checked_time_ns(point.time_from_start, f"{_KIND} points[{i}].time_from_start",
+                            signed=True)))
+    return _sample(checked_time_ns(msg.header.stamp, f"{_KIND} header.stamp"),
+                   msg.joint_names, points, MessageError)
+
+
+_KIND = "trajectory_msgs/MultiDOFJointTrajectory"
+_TABLES = ("transforms", "velocities")
+
+
+def _sample(stamp_ns: int, names: Sequence[str],
+            points: Sequence[tuple[np.ndarray, np.ndarray, int]],
+            error: type[MessageError]) -> ReferenceSample:
+    """The checked sample of a reference's joint names and points (as decode_multidof's).
+
+    Raises:
+        MessageError: (or `error`) as msg_to_reference.
+
+    """
+    if tuple(names) != JOINTS:
+        raise error(f"{_KIND} joint_names", list(names), f"must be {list(JOINTS)}")
+    if len(points) != 2:
+        raise error(f"{_KIND} points", len(points), "two points (t_k and t_k+1) expected")
+    for i, (translations, velocities, _) in enumerate(points):
+        for name, table in zip(_TABLES, (translations, velocities)):
+            if len(table) != len(JOINTS):
+                raise error(f"{_KIND} points[{i}].{name}", len(table),
+                            f"one per joint ({len(JOINTS)}) expected")
+    tables = np.array([points[0][0], points[0][1], points[1][0], points[1][1]])
+    check_array(tables, f"{_KIND} points", error, _entry_field)
+    check_stamp_ns(stamp_ns, f"{_KIND} header.stamp", error)
+    now_ns, next_ns = points[0][2], points[1][2]
+    if now_ns != 0:
+        raise error(f"{_KIND} points[0].time_from_start", now_ns, "must be 0 ns (t_k)")
+    if next_ns <= 0:
+        raise error(f"{_KIND} points[1].time_from_start", next_ns,
+                    "must be positive (t_k+1 - t_k)")
+    return ReferenceSample(stamp_ns, next_ns * 1e-9, *tables)
+
+
+def _entry_field(where: tuple[int, ...]) -> str:
+    """The field of entry (table, joint, axis) of the stacked reference tables."""
+    table, joint, axis = where
+    component = "translation" if table % 2 == 0 else "linear"
+    return (f"{_KIND} points[{table // 2}].{_TABLES[table % 2]}[{joint}] ({JOINTS[joint]})"
+            f".{component}.{'xyz'[axis]}")

@@ -6,10 +6,9 @@ import numpy as np
 from geometry_msgs.msg import Twist, WrenchStamped
 from nav_msgs.msg import Odometry
 
-from ismpc_ros.core.errors import PlanError
-
 from .cdr import decode_odometry, encode_odometry
-from .stamps import seconds_to_time, time_to_ns
+from .errors import check_floats
+from .stamps import checked_time_ns, seconds_to_time
 
 COM_FRAME = "com"
 
@@ -41,7 +40,8 @@ def cdr_to_com_state(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     """odometry_to_com_state of a serialized nav_msgs/Odometry, decoded directly.
 
     Raises:
-        PlanError: a non-finite value or a malformed buffer (CdrError).
+        CdrError: (a MessageError) a malformed buffer, a stamp out of range, or a position or
+            velocity not finite or beyond MAX_ABS_SI_VALUE.
 
     """
     return decode_odometry(data)
@@ -51,24 +51,33 @@ def odometry_to_com_state(msg: Odometry) -> tuple[int, np.ndarray, np.ndarray]:
     """(t_k [ns], CoM position (2,), CoM velocity (2,)) of a measured state message.
 
     Raises:
-        PlanError: a non-finite value (the state cannot be used).
+        MessageError: a stamp out of range, or a position or velocity not finite or beyond
+            MAX_ABS_SI_VALUE (the state cannot be used).
 
     """
     p, v = msg.pose.pose.position, msg.twist.twist.linear
-    position = np.array([p.x, p.y])
-    velocity = np.array([v.x, v.y])
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
-        raise PlanError("the measured CoM state is not finite")
-    return time_to_ns(msg.header.stamp), position, velocity
+    stamp_ns = checked_time_ns(msg.header.stamp, f"{_ODOMETRY} header.stamp")
+    position, velocity = (p.x, p.y), (v.x, v.y)
+    check_floats(position, f"{_ODOMETRY} pose.pose.position (x, y)")
+    check_floats(velocity, f"{_ODOMETRY} twist.twist.linear (x, y)")
+    return stamp_ns, np.array(position), np.array(velocity)
+
+
+_ODOMETRY = "nav_msgs/Odometry"
 
 
 def wrench_to_force(msg: WrenchStamped) -> tuple[int, np.ndarray]:
-    """(start time [ns], horizontal force (fx, fy) [N]) of an external push message."""
+    """(start time [ns], horizontal force (fx, fy) [N]) of an external push message.
+
+    Raises:
+        MessageError: a stamp out of range, or a force not finite or beyond MAX_ABS_SI_VALUE.
+
+    """
     f = msg.wrench.force
-    force = np.array([f.x, f.y])
-    if not np.all(np.isfinite(force)):
-        raise PlanError("the external wrench is not finite")
-    return time_to_ns(msg.header.stamp), force
+    start_ns = checked_time_ns(msg.header.stamp, "geometry_msgs/WrenchStamped header.stamp")
+    force = (f.x, f.y)
+    check_floats(force, "geometry_msgs/WrenchStamped wrench.force (x, y)")
+    return start_ns, np.array(force)
 
 
 def force_to_wrench(force_n: tuple[float, float], start_s: float,
@@ -86,12 +95,11 @@ def twist_to_velocity(msg: Twist) -> tuple[float, float]:
     """Walking velocity (vx, vy) [m/s] of a cmd_vel message.
 
     Raises:
-        PlanError: non-finite velocity.
+        MessageError: a velocity not finite or beyond MAX_ABS_SI_VALUE.
 
     """
     vx, vy = float(msg.linear.x), float(msg.linear.y)
-    if not (np.isfinite(vx) and np.isfinite(vy)):
-        raise PlanError(f"cmd_vel ({vx}, {vy}) is not finite")
+    check_floats((vx, vy), "geometry_msgs/Twist linear (x, y)")
     return vx, vy
 
 
