@@ -58,3 +58,20 @@ class KinematicsError(IsmpcError, ValueError):
         self.name = name
         where = f"{name}: " if name is not None else ""
         super().__init__(f"kinematics: {where}{reason}")
+
+
+class StateError(IsmpcError, ValueError):
+    """A measured or estimated state is unusable (non-finite, absurdly far or fast).
+
+    Attributes:
+        field: the offending input, e.g. 'com_position_in_world'.
+        value: its value.
+        reason: what is wrong with it.
+
+    """
+
+    def __init__(self, field: str, value: object, reason: str) -> None:
+        self.field = field
+        self.value = value
+        self.reason = reason
+        super().__init__(f"state '{field}' = {value!r}: {reason}")

@@ -12,6 +12,13 @@ The derivation, for every ramp of the plan and both phases, is in doc/feasibilit
 Timing convention (the paper's): changing t_s^1 shifts every later timestamp by the same amount
 and, in double support, re-times the current double support ramp with it (its duration and the
 single support duration of the current step are kept).
+
+A finite plan's standing footstep is fixed (IS-MPC does not move it): its ramp contributes its
+increment times H(0), in the bound and the tail alike, like the current ramp.
+
+Any finite plan and time give finite coefficients or a PlanError: timings or distances so far
+out that the closed form overflows (e^{eta t} beyond the floats) are refused, never returned as
+inf or NaN.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import RobotConfig
+from .errors import PlanError
 from .footsteps import FootstepPlan
 
 #: rows of the coefficient arrays: x lower, x upper, y lower, y upper
@@ -47,9 +55,19 @@ class FeasibilityCoefficients:
     in_double_support: bool
 
     def bounds(self, delta_lambda: float | None = None) -> np.ndarray:
-        """Bounds (x_u^m, x_u^M, y_u^m, y_u^M) of F^k at a time-to-step (default: the plan's)."""
+        """Bounds (x_u^m, x_u^M, y_u^m, y_u^M) of F^k at a time-to-step (default: the plan's).
+
+        Raises:
+            PlanError: Delta lambda is not a positive number, or the bounds overflow.
+
+        """
         dl = self.delta_lambda if delta_lambda is None else delta_lambda
-        return self.alpha * dl + self.beta * math.log(dl) + self.gamma
+        if not (math.isfinite(dl) and dl > 0.0):
+            raise PlanError(f"time-to-step Delta lambda = {dl!r} is not in (0, inf)")
+        out = self.alpha * dl + self.beta * math.log(dl) + self.gamma
+        if not np.isfinite(out).all():
+            raise PlanError(f"the feasibility bounds overflow at Delta lambda = {dl!r}")
+        return out
 
 
 @dataclass(frozen=True)
@@ -90,11 +108,26 @@ def feasibility_coefficients(
     is several times cheaper than numpy calls.
 
     Raises:
-        ValueError: the plan has no candidate footstep (there is no step to time).
+        PlanError: the plan has no candidate footstep (there is no step to time), or its times
+            or positions are so far out that the bounds overflow (or are not finite).
 
     """
     if plan.num_candidates < 1:
-        raise ValueError("the feasibility region needs at least one candidate footstep")
+        raise PlanError("the feasibility region needs at least one candidate footstep")
+    try:
+        coefficients = _coefficients(float(t_s), plan, config)
+    except (OverflowError, ZeroDivisionError):  # math.exp beyond the floats
+        coefficients = None
+    if coefficients is None or not (
+            np.isfinite(coefficients.alpha).all() and np.isfinite(coefficients.beta).all()
+            and np.isfinite(coefficients.gamma).all()
+            and math.isfinite(coefficients.delta_lambda) and coefficients.delta_lambda > 0.0):
+        raise PlanError(f"at t = {t_s!r} s the feasibility bounds of the plan overflow or are "
+                        "not finite (timestamps or positions too far out)")
+    return coefficients
+
+
+def _coefficients(t_s: float, plan: FootstepPlan, config: RobotConfig) -> FeasibilityCoefficients:
     eta = config.eta
     horizon = config.horizon_s
     decay = math.exp(-eta * horizon)
@@ -108,6 +141,8 @@ def feasibility_coefficients(
     hkx, hky = 0.5 * config.admissible_x_m, 0.5 * config.admissible_y_m
     ell = config.foot_separation_m
     x_prev, y_prev = positions[0]
+    # the standing footstep, fixed, when it is a candidate (row index; 0: none)
+    standing = len(landings) - 1 if plan.num_steps < plan.num_candidates else 0
     # accumulators (alpha, beta, gamma) for x_u^m, x_u^M, y_u^m, y_u^M
     acc = [[0.0, 0.0, 0.0] for _ in range(4)]
     beyond_x = beyond_y = 0.0  # ramps wholly beyond the horizon: tail only, alpha only
@@ -122,10 +157,11 @@ def feasibility_coefficients(
             beyond_x += inc_x * weight
             beyond_y += inc_y * weight
             continue
-        if i == 1:
+        if i == 1 or i == standing:
             # the current ramp: the same in the bound and in the tail, H_0(0) only; over (and
-            # fixed in time) in single support
-            h0 = _ramp_tail_terms(eta, 0.0, t1, a, b, width) if in_ds else (0.0, 0.0, 1.0)
+            # fixed in time) in single support. The standing footstep is fixed as well.
+            h0 = (_ramp_tail_terms(eta, 0.0, t1, a, b, width) if in_ds or i > 1
+                  else (0.0, 0.0, 1.0))
             for row, inc in ((0, inc_x), (1, inc_x), (2, inc_y), (3, inc_y)):
                 for k in range(3):
                     acc[row][k] += inc * h0[k]
@@ -157,12 +193,25 @@ def linearized_bounds(
     alpha: list[float], beta: list[float], gamma: list[float],
     delta_lambda_min: float, delta_lambda_max: float,
 ) -> tuple[list[float], list[float]]:
-    """(alpha_bar, gamma_bar) of F_est from the coefficients of F, on Python floats."""
+    """(alpha_bar, gamma_bar) of F_est from the coefficients of F, on Python floats.
+
+    Raises:
+        PlanError: the interval is not inside (0, inf), or the estimate overflows (a
+            coefficient or an interval end so far out that the result would not be finite).
+
+    """
     lo, hi = float(delta_lambda_min), float(delta_lambda_max)
+    if not (0.0 < lo <= hi < math.inf):
+        raise PlanError(f"time-to-step interval [{lo!r}, {hi!r}] is not inside (0, inf)")
     mid = 0.5 * (lo + hi)
     tangent = (1.0 / mid, math.log(mid) - 1.0)  # log(dl) <= dl / mid + log(mid) - 1
     if hi - lo > 1e-15:
         slope = (math.log(hi) - math.log(lo)) / (hi - lo)
+        chord = (slope, math.log(lo) - slope * lo)
+    elif hi - lo > 1e-9 * mid:
+        # an interval narrow in absolute terms but not relatively (tiny Delta lambda): the
+        # tangent would not be below log, the chord is evaluated without cancellation
+        slope = math.log1p((hi - lo) / lo) / (hi - lo)
         chord = (slope, math.log(lo) - slope * lo)
     else:
         chord = tangent
@@ -176,6 +225,8 @@ def linearized_bounds(
         slope_i, offset_i = tangent if (b > 0.0) == lower_bound else chord
         alpha_bar[row] += b * slope_i
         gamma_bar[row] += b * offset_i
+    if not all(math.isfinite(v) for v in (*alpha_bar, *gamma_bar)):
+        raise PlanError(f"the feasibility estimate on [{lo!r}, {hi!r}] overflows")
     return alpha_bar, gamma_bar
 
 

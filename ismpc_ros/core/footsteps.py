@@ -4,6 +4,11 @@ Each footstep j carries its position in the world frame (x, y), its side (+1 lef
 timestamp t_s^j (touch-down, start of double support) and the end of the double support of the
 step it starts, t_s^j + T_ds^j. Step j lasts from t_s^j to t_s^{j+1}. During the double support
 of step j the ZMP region slides from footstep j-1 to footstep j (eq. (1) of the paper).
+
+A finite plan ends standing: its last row may be a *standing footstep*, on the same side as the
+footstep before it (the only place where sides do not alternate). It is no step: it sits at the
+midpoint of the two feet, its ramp slides the ZMP region there, and no foot swings toward it.
+IS-MPC holds it fixed (it is not a decision variable) and the feasibility region treats it so.
 """
 
 from __future__ import annotations
@@ -44,6 +49,23 @@ class FootstepPlan:
     def num_candidates(self) -> int:
         """Number N of candidate footsteps (j >= 1)."""
         return int(self.landing_times_s.shape[0]) - 2
+
+    @property
+    def ends_standing(self) -> bool:
+        """True when the last row is a standing footstep (same side as the row before it)."""
+        n = int(self.sides.shape[0])
+        return n >= 2 and int(self.sides[-1]) == int(self.sides[-2])
+
+    @property
+    def num_steps(self) -> int:
+        """Candidates j >= 1 that are steps (a standing footstep is not one)."""
+        n = self.num_candidates
+        return n - 1 if n > 0 and self.ends_standing else n
+
+    @property
+    def next_is_step(self) -> bool:
+        """True when footstep j = 1 exists and is a step (a foot swings toward it)."""
+        return self.num_steps > 0
 
     @property
     def next_landing_time_s(self) -> float:

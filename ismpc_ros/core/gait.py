@@ -5,22 +5,85 @@ The schedule is the mutable state the control loop owns. Each tick it hands out 
 preview for the anticipative tail; it moves a candidate into the realized footsteps when it
 lands, and applies timing adaptations (the current step ends at a new time, later timestamps
 shift by the same amount).
+
+Without a candidate generator the schedule follows a finite (external) plan, and the plan ends
+standing. As soon as the window would reach past the plan's last footstep (t + T_c + preview),
+the schedule appends
+
+- a closing footstep beside the last one, at the nominal separation ell on the other side,
+  one single support T_ss after the last double support (unless the last two footsteps are
+  already side by side, within SIDE_BY_SIDE_TOLERANCE_M);
+- then the standing footstep: the midpoint of the two feet, on the side of the footstep before
+  it (footsteps.py), whose ramp of T_ds, starting when the last double support ends, slides the
+  ZMP region to the midpoint, where it stays. No foot swings toward it.
+
+Their positions follow the realized footsteps: when a footstep lands, the closing footstep is
+placed beside it and the standing footstep midway between the feet. The window then always holds
+what IS-MPC's stability constraint needs: candidates through the horizon and the tail preview,
+or a plan that ends at rest. A new plan given while standing resumes the walk (set_candidates).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .candidate_generator import CandidateFootstep, VelocityFootstepGenerator
 from .config import RobotConfig
 from .errors import PlanError
-from .footsteps import RIGHT, FootstepPlan
+from .footsteps import RIGHT, FootstepPlan, side_name
 
 #: landing happens at the first tick not earlier than the timestamp minus this [s]
 LANDING_TOLERANCE_S = 1e-9
+#: a finite plan's last two footsteps are side by side (no closing step) when the last one is
+#: within this distance, on each axis, of the nominal placement beside the one before [m]
+SIDE_BY_SIDE_TOLERANCE_M = 5e-3
+
+
+@dataclass(frozen=True)
+class MergedPlan:
+    """What set_candidates would make of an external plan: the schedule after it.
+
+    Attributes:
+        previous, support: footsteps j = -1, 0 (changed only when the plan resumes a walk
+            that stands).
+        support_touchdown_time_s: touch-down time of the support foot [s].
+        candidates: footsteps j = 1, 2, ...: the kept current target (if any), then the new.
+        num_kept: how many of the candidates were kept (0 or 1).
+        indices: index in the given plan of each new candidate.
+        resumed: the walk stood at rest and starts again with this plan.
+        retargeted: the plan's first new footstep replaces the current swing target (same
+            foot, landing later).
+
+    """
+
+    previous: CandidateFootstep
+    support: CandidateFootstep
+    support_touchdown_time_s: float
+    candidates: tuple[CandidateFootstep, ...]
+    num_kept: int
+    indices: tuple[int, ...]
+    resumed: bool
+    retargeted: bool
+
+
+def side_by_side(config: RobotConfig, before: CandidateFootstep,
+                 footstep: CandidateFootstep) -> bool:
+    """True when `footstep` is beside `before`: other side, |dx|, |dy - s ell| within tolerance.
+
+    y points left: a left footstep (s = +1) is beside a right one at y + ell.
+    """
+    return (footstep.side == -before.side
+            and abs(footstep.x_m - before.x_m) <= SIDE_BY_SIDE_TOLERANCE_M
+            and abs(footstep.y_m - before.y_m - footstep.side * config.foot_separation_m)
+            <= SIDE_BY_SIDE_TOLERANCE_M)
+
+
+def _finite_footstep(fs: CandidateFootstep) -> bool:
+    return all(math.isfinite(v) for v in (fs.x_m, fs.y_m, fs.landing_time_s, fs.ds_end_time_s))
 
 
 class GaitSchedule:
@@ -40,6 +103,7 @@ class GaitSchedule:
         self.support_touchdown_time_s = support.landing_time_s
         self.generator = generator
         self._upcoming: list[CandidateFootstep] = []
+        self._generated = 0  # trailing candidates that close a finite plan (closing, standing)
         self._plan: FootstepPlan | None = None  # cached window, dropped on every change
 
     @classmethod
@@ -71,34 +135,140 @@ class GaitSchedule:
         """Candidate footsteps j = 1, 2, ... currently held."""
         return tuple(self._upcoming)
 
+    @property
+    def is_standing(self) -> bool:
+        """True when the walk has ended: the support footstep is a finite plan's standing one."""
+        return self.support.side == self.previous.side
+
+    @property
+    def next_is_standing(self) -> bool:
+        """True when footstep j = 1 is the standing footstep (it is no step: no foot lands)."""
+        return bool(self._upcoming) and self._upcoming[0].side == self.support.side
+
     def set_candidates(self, footsteps: Sequence[CandidateFootstep], keep_next: bool) -> None:
         """Replace the candidates (for an external plan); optionally keep the current target.
 
+        What the schedule becomes is merge()'s: read it for the rules.
+
         Raises:
-            PlanError: timestamps do not increase after the support footstep.
+            PlanError: naming the footstep of the plan that cannot follow (see merge()).
 
         """
-        kept = self._upcoming[:1] if keep_next and self._upcoming else []
-        new = list(kept)
-        for fs in footsteps:
-            last_time = new[-1].landing_time_s if new else self.support.landing_time_s
-            if fs.landing_time_s <= last_time:
-                if kept and fs.landing_time_s <= kept[0].landing_time_s:
-                    continue  # the external plan restates footsteps already committed
-                raise PlanError(
-                    f"timestamp {fs.landing_time_s:.6f} s does not follow {last_time:.6f} s")
-            new.append(fs)
-        self._upcoming = new
+        merged = self.merge(footsteps, keep_next)
+        self.previous, self.support = merged.previous, merged.support
+        self.support_touchdown_time_s = merged.support_touchdown_time_s
+        self._upcoming = list(merged.candidates)
+        self._generated = 0
         self._plan = None
+
+    def merge(self, footsteps: Sequence[CandidateFootstep], keep_next: bool) -> MergedPlan:
+        """The schedule that set_candidates(footsteps, keep_next) would make (nothing changes).
+
+        - With keep_next, the current target j = 1 is kept (unless it is the standing footstep)
+          and footsteps of the plan landing no later than it are skipped: they restate what is
+          committed. A first new footstep on the kept target's side (landing later) is the
+          same swing foot: it replaces the kept target (the plan re-targets the swing), landing
+          no later than T_s_max after the support's touch-down (the longest step STA allows;
+          later, it lands then, with its double support duration kept).
+        - The kept target's double support is cut to the candidate share nu of its step when
+          the plan's first footstep comes sooner (the window stays valid).
+        - The walk stands at rest (the support is the standing footstep): the plan resumes it.
+          The foot on the side opposite to the plan's first footstep supports; its double
+          support ramp slides the ZMP region from the midpoint to it over the first step, of
+          the candidate duration T_s before the first landing (not before the standing ramp
+          has ended).
+
+        Raises:
+            PlanError: a footstep is not finite, its timestamp does not follow the one before,
+                it lands before the double support before it ends, or sides do not alternate.
+
+        """
+        previous, support = self.previous, self.support
+        touchdown = self.support_touchdown_time_s
+        resumed = retargeted = False
+        upcoming = self._upcoming
+        kept = ([upcoming[0]] if keep_next and upcoming and upcoming[0].side != support.side
+                else [])
+        new: list[CandidateFootstep] = []
+        indices: list[int] = []
+        for i, fs in enumerate(footsteps):
+            if not _finite_footstep(fs) or fs.side not in (1, -1):
+                raise PlanError(f"footstep {fs} is not finite or its side is not +-1", i)
+            if kept and not new and fs.landing_time_s <= kept[0].landing_time_s:
+                continue  # the external plan restates a footstep already committed
+            if kept and not new and fs.side == kept[0].side:
+                kept, retargeted = [], True  # the same swing foot, landing later
+                latest = touchdown + self._config.step_duration_max_s
+                if fs.landing_time_s > latest + LANDING_TOLERANCE_S:
+                    # the step under way lasts T_s_max at most (as STA would have it)
+                    fs = replace(fs, landing_time_s=latest,
+                                 ds_end_time_s=fs.ds_end_time_s - (fs.landing_time_s - latest))
+            if not new and not kept and self.is_standing:
+                resumed = True
+                previous, support, touchdown = self._resumed_support(fs, i)
+            before = new[-1] if new else (kept[-1] if kept else support)
+            if not fs.landing_time_s > before.landing_time_s:
+                raise PlanError(f"timestamp {fs.landing_time_s:.6f} s does not follow "
+                                f"{before.landing_time_s:.6f} s", i)
+            if fs.side == before.side:
+                raise PlanError(f"side {fs.side} ({side_name(fs.side)}) repeats the side of the "
+                                "footstep before it (sides alternate)", i)
+            if fs.ds_end_time_s < fs.landing_time_s:
+                raise PlanError(f"ds_end_time_s {fs.ds_end_time_s:.6f} s comes before its "
+                                f"landing at {fs.landing_time_s:.6f} s", i)
+            if new or not kept:
+                if fs.landing_time_s < before.ds_end_time_s:
+                    raise PlanError(f"landing_time_s {fs.landing_time_s:.6f} s comes before the "
+                                    f"double support before it ends "
+                                    f"({before.ds_end_time_s:.6f} s)", i)
+            else:  # the kept target's double support ends by the plan's first landing
+                share = self._config.double_support_ratio
+                limit = before.landing_time_s + share * (fs.landing_time_s - before.landing_time_s)
+                if before.ds_end_time_s > limit:
+                    kept = [replace(before, ds_end_time_s=limit)]
+            new.append(fs)
+            indices.append(i)
+        return MergedPlan(previous, support, touchdown, (*kept, *new), len(kept), tuple(indices),
+                          resumed, retargeted)
+
+    def _resumed_support(self, first: CandidateFootstep, index: int
+                         ) -> tuple[CandidateFootstep, CandidateFootstep, float]:
+        """(previous, support, touchdown) that start a walk from rest toward `first`.
+
+        The previous footstep is the standing one (the midpoint, where the ZMP region is); the
+        support is the foot opposite to `first`, the other one being 2 x midpoint - the foot
+        beside it.
+        """
+        cfg = self._config
+        standing, beside = self.support, self.previous
+        feet = {beside.side: (beside.x_m, beside.y_m),
+                -beside.side: (2.0 * standing.x_m - beside.x_m, 2.0 * standing.y_m - beside.y_m)}
+        start = max(first.landing_time_s - cfg.step_duration_s, standing.ds_end_time_s)
+        if not first.landing_time_s > start:
+            raise PlanError(f"landing_time_s {first.landing_time_s:.6f} s comes before the "
+                            f"standing double support ends ({standing.ds_end_time_s:.6f} s)",
+                            index)
+        x, y = feet[-first.side]
+        support = CandidateFootstep(
+            x, y, -first.side, start,
+            start + cfg.double_support_ratio * (first.landing_time_s - start))
+        previous = replace(standing, side=first.side)
+        return previous, support, start
 
     def regenerate_after_next(self) -> None:
         """Drop candidates after the current swing target (j >= 2), e.g. on a new velocity."""
         del self._upcoming[1:]
+        self._generated = min(self._generated, len(self._upcoming))
         self._plan = None
 
-    def _extend_until(self, until_s: float) -> None:
+    def _extend_until(self, until_s: float, now_s: float) -> None:
         if self.generator is None:
+            self._close_finite_plan(until_s, now_s)
             return
+        if self._generated:  # a generator again: the end of the finite plan is no more
+            del self._upcoming[len(self._upcoming) - self._generated:]
+            self._generated = 0
+            self._plan = None
         last = self._upcoming[-1] if self._upcoming else self.support
         if last.landing_time_s >= until_s:
             return
@@ -108,6 +278,49 @@ class GaitSchedule:
             self._upcoming.append(last)
         self._plan = None
 
+    def _close_finite_plan(self, until_s: float, now_s: float) -> None:
+        """Append the closing and standing footsteps once the plan ends before until_s [s].
+
+        Nothing lands before now_s [s]: a plan closed late starts its closing step then.
+        """
+        chain = [self.previous, self.support, *self._upcoming]
+        before, last = chain[-2], chain[-1]
+        if last.side == before.side or last.landing_time_s >= until_s:
+            return  # already ends standing, or the plan still covers the preview
+        cfg = self._config
+        added = 0
+        if not side_by_side(cfg, before, last):
+            landing = max(last.ds_end_time_s, now_s) + cfg.single_support_duration_s
+            closing = CandidateFootstep(last.x_m, last.y_m - last.side * cfg.foot_separation_m,
+                                        -last.side, landing,
+                                        landing + cfg.double_support_duration_s)
+            self._upcoming.append(closing)
+            before, last = last, closing
+            added += 1
+        landing = max(last.ds_end_time_s, now_s)
+        self._upcoming.append(CandidateFootstep(
+            0.5 * (before.x_m + last.x_m), 0.5 * (before.y_m + last.y_m), last.side, landing,
+            landing + cfg.double_support_duration_s))
+        self._generated += added + 1
+        self._plan = None
+
+    def _place_generated(self) -> None:
+        """Closing footstep beside the footstep before it, standing one midway between feet."""
+        if not self._generated:
+            return
+        chain = [self.previous, self.support, *self._upcoming]
+        ell = self._config.foot_separation_m
+        first = len(chain) - self._generated
+        for i in range(max(first, 2), len(chain)):
+            fs, before = chain[i], chain[i - 1]
+            if fs.side == before.side:  # standing: the midpoint of the two feet
+                other = chain[i - 2]
+                chain[i] = replace(fs, x_m=0.5 * (before.x_m + other.x_m),
+                                   y_m=0.5 * (before.y_m + other.y_m))
+            else:  # closing: beside the footstep before it
+                chain[i] = replace(fs, x_m=before.x_m, y_m=before.y_m + fs.side * ell)
+        self._upcoming = chain[2:]
+
     def window(self, t_s: float) -> FootstepPlan:
         """The plan the controller sees at time t_s: realized footsteps and enough candidates.
 
@@ -115,7 +328,7 @@ class GaitSchedule:
         the controller cache what depends on the plan only.
         """
         cfg = self._config
-        self._extend_until(t_s + cfg.horizon_s + cfg.tail_preview_s)
+        self._extend_until(t_s + cfg.horizon_s + cfg.tail_preview_s, t_s)
         if self._plan is None:
             self._plan = self._make_plan()
         return self._plan
@@ -137,17 +350,28 @@ class GaitSchedule:
             t_s >= self._upcoming[0].landing_time_s - LANDING_TOLERANCE_S)
 
     def land(self, x_m: float, y_m: float) -> CandidateFootstep:
-        """The swing foot touches down at (x_m, y_m): footstep j = 1 becomes j = 0."""
+        """The swing foot touches down at (x_m, y_m) [m]: footstep j = 1 becomes j = 0.
+
+        The standing footstep is no foot: it "lands" where it is (the midpoint of the feet)
+        whatever (x_m, y_m), when its ramp starts.
+        """
         if not self._upcoming:
             raise PlanError("no candidate footstep left to land")
-        landed = replace(self._upcoming.pop(0), x_m=float(x_m), y_m=float(y_m))
+        target = self._upcoming.pop(0)
+        self._generated = min(self._generated, len(self._upcoming))
+        if target.side == self.support.side:
+            landed = target
+        else:
+            landed = replace(target, x_m=float(x_m), y_m=float(y_m))
         self.previous, self.support = self.support, landed
         self.support_touchdown_time_s = landed.landing_time_s
+        self._place_generated()
         self._plan = None
         # extend now, so that the window changes once per step (at landing) and not again
         # a few ticks later
         self._extend_until(landed.landing_time_s + self._config.horizon_s
-                           + self._config.tail_preview_s + self._config.step_duration_s)
+                           + self._config.tail_preview_s + self._config.step_duration_s,
+                           landed.landing_time_s)
         return landed
 
     def shift_next_landing(self, new_landing_time_s: float, in_double_support: bool,

@@ -65,7 +65,15 @@ class GaitGenerator:
         return solution
 
     def advance_swing(self, t_s: float, plan: FootstepPlan, solution: MpcSolution) -> None:
-        """Move the swing foot over [t_s, t_s + delta] toward the chosen footstep."""
+        """Move the swing foot over [t_s, t_s + delta] toward the chosen footstep.
+
+        When footstep j = 1 is no step (a finite plan's standing footstep, or no candidate at
+        all) no foot swings: the foot stays on the ground where it is, at rest.
+        """
+        if not plan.next_is_step:
+            self.swing.land(self.swing.position[:2])
+            self.feet[self.swing_side] = self.swing.position.copy()
+            return
         self.swing.advance(t_s, t_s + self.config.sampling_time_s,
                            float(plan.ds_end_times_s[1]), plan.next_landing_time_s,
                            np.asarray(solution.first_footstep_in_world))

@@ -4,7 +4,9 @@ Decision variables per axis are the C ZMP velocities over the horizon and the fo
 x_f^1..x_f^F. The cost is ||Xdot_z||^2 + mu ||X_f - X_f_hat||^2; the constraints are the ZMP
 constraint (1) with the sliding double-support region, the kinematic constraint (3) (with ell
 and the side sign in y), and the stability constraint (5) with the anticipative tail computed
-from the candidate footsteps beyond the horizon.
+from the candidate footsteps beyond the horizon. A finite plan's standing footstep (the midpoint
+of the feet, see footsteps.py) is no decision variable: its ramp is part of the fixed center of
+the ZMP region, and the last footstep is held in the tail.
 
 Each tick's QP is local: the ZMP trajectory is written relative to the current ZMP and the
 footsteps relative to the support footstep x_f^0, so solvers work with small numbers wherever
@@ -193,10 +195,11 @@ class IsMpc:
         c = self._c
         horizon_end = t_s + self.horizon_s
         cache = self._plan_cache(plan)
-        f_in = max(bisect_left(cache.landings, horizon_end - 1e-12) - 1, 0)
-        if f_in > self._capacity:
-            self._build_structure(f_in + 1)
+        f_ramps = max(bisect_left(cache.landings, horizon_end - 1e-12) - 1, 0)
+        if f_ramps > self._capacity:
+            self._build_structure(f_ramps + 1)
             cache = self._plan_cache(plan)
+        f_in = min(f_ramps, cache.num_steps)  # a standing footstep is no decision variable
 
         # sigma_j at the samples (j = 0..cap+1) and the footstep block of the ZMP rows
         block = cache.sigma_block
@@ -215,6 +218,13 @@ class IsMpc:
         zmp_lower = lower[:, 1:c + 1]
         np.multiply(cache.increment_0, sigma[:, 0], out=zmp_lower)
         zmp_lower += ((px0 - ox - self._half_zmp[0, 0],), (py0 - oy - self._half_zmp[1, 0],))
+        standing = cache.standing_ramp
+        if standing and standing <= f_ramps:
+            # the standing footstep x'_N is fixed: its term x'_N sigma_N of the center moves to
+            # the bounds and its (free) variable leaves the ZMP rows
+            if standing <= self._capacity:
+                self._a_footsteps[:, standing - 1] = 0.0
+            zmp_lower += cache.standing_offset * sigma[:, standing]
         np.add(zmp_lower, cache.zmp_width, out=upper[:, 1:c + 1])
 
         tail_x, tail_y = cache.tail(t_s, horizon_end)
@@ -295,6 +305,11 @@ class _PlanCache:
         self.kin_lower = np.array([[-hkx] * cap, [v - hky for v in nominal_y]])
         self.kin_upper = np.array([[hkx] * cap, [v + hky for v in nominal_y]])
         x1, y1 = pos[1]
+        #: candidates that are steps (decision variables); a standing footstep, fixed, is the
+        #: last ramp (index standing_ramp, 0 when there is none), at standing_offset from x^0
+        self.num_steps = plan.num_steps
+        self.standing_ramp = num_ramps - 1 if self.num_steps < num_ramps - 1 else 0
+        self.standing_offset = np.array([[pos[-1][0] - x1], [pos[-1][1] - y1]])
         weight = -2.0 * cfg.footstep_weight
         cand = [pos[2 + i] if i < take else pos[1 + take] for i in range(cap)]
         zeros = [0.0] * c

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-from .candidate_generator import VelocityFootstepGenerator
+from .candidate_generator import CandidateFootstep, VelocityFootstepGenerator
 from .config import RobotConfig
 from .errors import ConfigError
 from .footsteps import LEFT, RIGHT, FootstepPlan
@@ -135,6 +135,10 @@ class ClosedLoop:
     It composes what the nodes run separately: the footstep schedule (footstep_plan_node), the
     timing adapter (sta_node), the gait generator (gait_generator_node) and the plant
     (lip_plant_node), in the order of one control cycle.
+
+    With `footstep_plan` (footsteps j = 1.. after the standing start) the walk follows that
+    finite plan instead of the velocity command, and ends standing (see gait.py);
+    follow_plan() hands a plan over later, as the footstep_plan_node does.
     """
 
     def __init__(
@@ -144,6 +148,7 @@ class ClosedLoop:
         timing_adapter: TimingAdapter | None = None,
         backend: str | None = None,
         first_support_side: int = RIGHT,
+        footstep_plan: Sequence[CandidateFootstep] | None = None,
     ) -> None:
         self.config = config
         self.lip = LipModel(config.eta, config.mass_kg)
@@ -154,8 +159,22 @@ class ClosedLoop:
                                   backend)
         self.mpc = self.gait.mpc
         self.timing_adapter = timing_adapter
-        self.state = initial_state(config, velocity_mps, first_support_side)
         self.tick = 0
+        if footstep_plan is None:
+            self.state = initial_state(config, velocity_mps, first_support_side)
+        else:
+            self.follow_plan(footstep_plan, keep_next=False)
+            self.state = feasible_start(config, self.schedule.window(0.0))
+
+    def follow_plan(self, footsteps: Sequence[CandidateFootstep], keep_next: bool = True) -> None:
+        """Follow a finite external plan from now on, as given (GaitSchedule.set_candidates).
+
+        Raises:
+            PlanError: the plan cannot follow the schedule (the schedule is unchanged).
+
+        """
+        self.schedule.set_candidates(footsteps, keep_next)
+        self.schedule.generator = None
 
     @property
     def time_s(self) -> float:
@@ -188,10 +207,15 @@ class ClosedLoop:
         t = self.time_s
         record: dict[str, Any] = {"t": round(t, 9)}
         if self.schedule.landing_due(t):
-            landed = self.gait.land()
-            self.schedule.land(landed[0], landed[1])
-            record["landed"] = self.gait.support_side
+            if self.schedule.next_is_standing:  # no foot lands: the ZMP goes to the midpoint
+                self.schedule.land(0.0, 0.0)
+            else:
+                landed = self.gait.land()
+                self.schedule.land(landed[0], landed[1])
+                record["landed"] = self.gait.support_side
         plan = self.schedule.window(t)
+        if int(plan.sides[1]) != self.gait.support_side:
+            self.gait.land()  # a walk resumed from rest starts on the other foot
         candidate_next = plan.next_landing_time_s
         in_ds = plan.is_double_support(t)
         sta_started = time.perf_counter()
@@ -305,6 +329,9 @@ def tick_record(config: RobotConfig, state: np.ndarray, plan: FootstepPlan, in_d
         "qp_solve_time_s": solution.solve_time_s,
         "num_footsteps_in_horizon": solution.num_footsteps_in_horizon,
     }
+    if plan.sides[0] == plan.sides[1]:
+        # the walk stands: the support footstep is the midpoint, the foot on its side is j = -1
+        record["standing"] = True
     if solution.found:
         record["chosen_footsteps"] = (
             solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)].tolist())
@@ -315,9 +342,12 @@ def tick_record(config: RobotConfig, state: np.ndarray, plan: FootstepPlan, in_d
 def feet_in_world(tick: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """Left and right sole positions (x, y, z) of a tick record.
 
-    The support footstep is on the ground, the swing foot where the record says it is.
+    The support footstep is on the ground, the swing foot where the record says it is. When
+    the walk stands (a finite plan's end) the support footstep is the midpoint of the feet: the
+    foot on the support side is then footstep j = -1.
     """
-    support = np.array([*tick["support_footstep"][:2], 0.0])
+    support = np.array([*tick["previous_footstep" if tick.get("standing")
+                              else "support_footstep"][:2], 0.0])
     swing = np.asarray(tick["swing_foot"], dtype=float)
     return (support, swing) if tick["support_side"] == LEFT else (swing, support)
 
@@ -331,10 +361,15 @@ def simulate(
     backend: str | None = None,
     settings: dict[str, Any] | None = None,
     first_support_side: int = RIGHT,
+    footstep_plan: Sequence[CandidateFootstep] | None = None,
 ) -> SimulationResult:
-    """Walk for duration_s [s]; stop at the first failure."""
+    """Walk for duration_s [s]; stop at the first failure.
+
+    The walk follows the velocity command or, when given, the finite footstep_plan.
+    """
     check_duration(duration_s)
-    loop = ClosedLoop(config, velocity_mps, timing_adapter, backend, first_support_side)
+    loop = ClosedLoop(config, velocity_mps, timing_adapter, backend, first_support_side,
+                      footstep_plan)
     result = SimulationResult(config=config, ticks=[], settings=dict(settings or {}))
     return run_until_failure(loop, push, duration_s, result)
 

@@ -10,6 +10,10 @@ When no Delta lambda satisfies every constraint, the rule of Sect. V-C acts in s
 (put the swing foot down as soon as allowed and let the next step recover); in double support
 the Delta lambda with the least constraint violation is taken. Each tick reports which rule
 acted.
+
+Any finite plan and state give a finite decision: a plan or state so far out that the bounds of
+F overflow keeps the candidate timing with status STATUS_OUT_OF_RANGE; a non-finite state or
+time raises StateError. A finite plan's standing footstep is no step: it is not timed.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import RobotConfig
+from .errors import PlanError, StateError
 from .feasibility import LinearBounds, feasibility_coefficients, linearized_bounds
 from .footsteps import FootstepPlan
 from .lip import divergent_component
@@ -34,6 +39,13 @@ STATUS_LEAST_VIOLATION = "infeasible_least_violation"  # double support fallback
 STATUS_TIMING = "timing_infeasible"  # the timing limits alone leave no interval
 STATUS_DISABLED = "disabled"  # monitoring only (STA off)
 STATUS_NO_STEP = "no_step"  # no candidate footstep to time
+STATUS_STANDING = "standing"  # footstep j = 1 is a finite plan's standing footstep: no step
+STATUS_OUT_OF_RANGE = "infeasible_out_of_range"  # the bounds of F overflow: candidate kept
+
+#: Delta lambda = exp(-eta tau) is evaluated with |eta tau| clipped to this, so that it, its
+#: log and 1 / Delta lambda stay finite floats whatever the plan's times (|tau| <= 700 / eta,
+#: minutes for any robot: only absurd plans reach the clip)
+MAX_ETA_TIME = 700.0
 
 #: resolution of the search over the next step's duration in the Sect. V-C rule [s], and the
 #: stride of its first, coarse pass (in grid values)
@@ -107,6 +119,15 @@ def least_violation(problem: StaProblem) -> float:
     return min(points, key=worst)
 
 
+def _delta_lambda(eta: float, time_to_step_s: float) -> float:
+    """exp(-eta tau) for a time-to-step tau [s], with eta tau clipped to +-MAX_ETA_TIME."""
+    return math.exp(-min(max(eta * time_to_step_s, -MAX_ETA_TIME), MAX_ETA_TIME))
+
+
+def _all_finite(values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
 class StepTimingAdapter:
     """The STA module of Fig. 1: adapts t_s^1 before IS-MPC runs (or only monitors F_est)."""
 
@@ -138,21 +159,27 @@ class StepTimingAdapter:
             eps_t = gap / cfg.swing_velocity_max_mps
         else:
             eps_t = 0.0
-        dl_min = math.exp(-eta * (touchdown + cfg.step_duration_max_s - t_s))
-        dl_max = min(math.exp(-eta * (touchdown + cfg.step_duration_min_s - t_s)),
-                     math.exp(-eta * eps_t))
+        dl_min = _delta_lambda(eta, touchdown + cfg.step_duration_max_s - t_s)
+        dl_max = min(_delta_lambda(eta, touchdown + cfg.step_duration_min_s - t_s),
+                     _delta_lambda(eta, eps_t))
         if context.in_double_support:
             # the double support ramp moves with t_s^1; it may not start after t_k
-            dl_min = max(dl_min, math.exp(-eta * (next_landing - ramp_start)))
+            dl_min = max(dl_min, _delta_lambda(eta, next_landing - ramp_start))
         return dl_min, dl_max, eps_t
 
     def problem(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
                 context: TimingContext) -> tuple[StaProblem, LinearBounds, float]:
-        """Set up QP-STA at t_s; also returns F_est and eps_t [s]."""
+        """Set up QP-STA at t_s; also returns F_est and eps_t [s].
+
+        Raises:
+            PlanError: the bounds of F overflow (or are not finite) for this plan and state.
+
+        """
         cfg = self.config
         coefficients = feasibility_coefficients(t_s, plan, cfg)
         dl_min, dl_max, eps_t = self.timing_interval(t_s, plan, context)
-        dl_hat = coefficients.delta_lambda
+        floor, ceiling = _delta_lambda(cfg.eta, math.inf), _delta_lambda(cfg.eta, -math.inf)
+        dl_hat = min(max(coefficients.delta_lambda, floor), ceiling)
         lin_lo = min(dl_min, dl_max, dl_hat)
         lin_hi = max(dl_min, dl_max, dl_hat)
         ab, gb = linearized_bounds(coefficients.alpha.tolist(), coefficients.beta.tolist(),
@@ -165,13 +192,34 @@ class StepTimingAdapter:
             dl_hat, (ab[0], -ab[1], ab[2], -ab[3]),
             (xu - gb[0] - ex, gb[1] - ex - xu, yu - gb[2] - ey, gb[3] - ey - yu),
             dl_min, dl_max)
+        if not _all_finite((*problem.a, *problem.b, dl_min, dl_max, eps_t)):
+            raise PlanError(f"at t = {t_s!r} s QP-STA's data overflow (the plan or the state "
+                            "is too far out)")
         return problem, LinearBounds(ab, gb), eps_t
 
     def adapt(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
               context: TimingContext) -> TimingDecision:
-        """Choose t_s^1 for this tick (None keeps the candidate)."""
+        """Choose t_s^1 for this tick (None keeps the candidate).
+
+        Whatever the finite plan and state, the decision is finite; too far out for the bounds
+        of F, it keeps the candidate timing (STATUS_OUT_OF_RANGE, the reason in the report).
+
+        Raises:
+            StateError: t_s, the state's CoM or the swing foot position is not finite.
+
+        """
         if plan.num_candidates < 1:
             return TimingDecision(None, STATUS_NO_STEP)
+        if not plan.next_is_step:
+            return TimingDecision(None, STATUS_STANDING)
+        _check_finite_inputs(t_s, state, context)
+        try:
+            return self._adapt(t_s, plan, state, context)
+        except PlanError as exc:
+            return TimingDecision(None, STATUS_OUT_OF_RANGE, {"sta_error": exc.reason})
+
+    def _adapt(self, t_s: float, plan: FootstepPlan, state: np.ndarray,
+               context: TimingContext) -> TimingDecision:
         eta = self.config.eta
         problem, estimate, eps_t = self.problem(t_s, plan, state, context)
         following = None
@@ -206,6 +254,9 @@ class StepTimingAdapter:
             "sta_eps_t_s": eps_t,
             "sta_solve_time_s": self.last_solve_time_s,
         }
+        if not (math.isfinite(landing_s) and _all_finite(
+                v for v in report.values() if isinstance(v, float))):
+            raise PlanError(f"at t = {t_s!r} s the chosen timing overflows")
         if rule_time_s is not None:
             report["sta_following_step_time_s"] = rule_time_s
         following_step_s = None
@@ -241,7 +292,7 @@ class StepTimingAdapter:
         target = _swing_target(plan, context)
         transfer_s = float(np.abs(target - positions[1]).max()) / cfg.zmp_velocity_max_mps
         swing_s = cfg.sampling_time_s  # at least one tick of single support, to swing in
-        if cfg.sta_swing_time_bound:
+        if cfg.sta_swing_time_bound and plan.num_steps >= 2:  # j = 2 standing: no swing
             # the support foot swings to footstep j = 2 during the single support of the step
             swing_s = max(swing_s, float(np.abs(positions[3] - positions[1]).max())
                           / cfg.swing_velocity_max_mps)
@@ -254,7 +305,10 @@ class StepTimingAdapter:
 
         def violation(duration_s: float) -> float:
             retimed = plan.retimed(landing_s, in_ds, timing(duration_s))
-            lo_x, hi_x, lo_y, hi_y = feasibility_coefficients(t_s, retimed, cfg).bounds()
+            try:
+                lo_x, hi_x, lo_y, hi_y = feasibility_coefficients(t_s, retimed, cfg).bounds()
+            except PlanError:
+                return math.inf  # beyond what the bounds can represent: never chosen
             return max(lo_x + ex - xu, xu - hi_x + ex, lo_y + ey - yu, yu - hi_y + ey)
 
         shortest = cfg.step_duration_min_s
@@ -270,6 +324,22 @@ class StepTimingAdapter:
         if max(abs(a - b) for a, b in zip(timing(best), current)) < 1e-9:
             return None
         return FollowingStep(*timing(best), recovers)
+
+
+def _check_finite_inputs(t_s: float, state: np.ndarray, context: TimingContext) -> None:
+    """Raises StateError unless the time, the CoM state and the swing foot are finite."""
+    if not math.isfinite(t_s):
+        raise StateError("t_s", t_s, "is not finite")
+    com = np.asarray(state, dtype=float)[:, :2]
+    if not np.isfinite(com).all():
+        raise StateError("state", com.tolist(), "CoM position or velocity is not finite")
+    swing = np.asarray(context.swing_foot_position_in_world, dtype=float)
+    if not np.isfinite(swing).all():
+        raise StateError("swing_foot_position_in_world", swing.tolist(), "is not finite")
+    if not (math.isfinite(context.support_touchdown_time_s) and (
+            context.previous_target_in_world is None
+            or _all_finite(context.previous_target_in_world))):
+        raise StateError("timing context", context, "touchdown or previous target not finite")
 
 
 def _swing_target(plan: FootstepPlan, context: TimingContext) -> np.ndarray:

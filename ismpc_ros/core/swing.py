@@ -10,9 +10,16 @@ landing. Horizontally there are two profiles:
   v_sw_max on each axis, waits above it, and moves faster only when the time left would not do
   otherwise. The time it still needs, max(|x_sw - x_f^1|, |y_sw - y_f^1|) / v_sw_max, is then
   exactly the eps_t of QP-STA in single support.
+
+Whatever the timing, the foot state stays finite: a landing already past or a single support too
+short to swing in puts the foot on its target; a landing or lift-off time that is not finite
+(no landing planned, as at the end of a finite plan) or a non-finite target puts the foot down
+where it is, at rest.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -48,19 +55,35 @@ class SwingFoot:
         landing_time_s: float,
         target_xy: np.ndarray,
     ) -> None:
-        """Move the foot from t_from to t_to toward the target landing at landing_time."""
+        """Move the foot from t_from to t_to [s] toward target_xy [m], landing at landing_time.
+
+        Lift-off is at liftoff_time_s (the end of the double support) [s]. Degenerate inputs
+        degrade as the module says; the state is never non-finite.
+        """
+        target = np.asarray(target_xy, dtype=float).reshape(-1)[:2]
+        timing = (t_from_s, t_to_s, liftoff_time_s, landing_time_s)
+        if not (all(math.isfinite(float(v)) for v in timing) and target.shape == (2,)
+                and np.isfinite(target).all()):
+            # no landing to time (or nothing to aim at): the foot goes down where it is
+            here = self.position[:2] if np.isfinite(self.position[:2]).all() else np.zeros(2)
+            self.land(here)
+            return
+        self._advance(float(t_from_s), float(t_to_s), float(liftoff_time_s),
+                      float(landing_time_s), target)
+        if not (np.isfinite(self.position).all() and np.isfinite(self.velocity).all()):
+            self.land(target)  # an overflow of an absurd state: the foot is put on its target
+
+    def _advance(self, t_from_s: float, t_to_s: float, liftoff_time_s: float,
+                 landing_time_s: float, target: np.ndarray) -> None:
         start = max(t_from_s, liftoff_time_s)
         if t_to_s <= start:
             return  # still in double support: the foot stays on the ground
         if t_from_s >= landing_time_s or landing_time_s - start <= 1e-9:
             # landed, or a single support too short to swing in: the foot is on its target
-            self.position[:2] = target_xy
-            self.position[2] = 0.0
-            self.velocity[:] = 0.0
+            self.land(target)
             return
         remaining = landing_time_s - start
         tau = t_to_s - start
-        target = np.asarray(target_xy, float)
         if self.max_speed_mps is None:
             xy, vxy = _cubic(self.position[:2], self.velocity[:2], target, remaining, tau)
         else:
