@@ -65,6 +65,26 @@ class BagError(Exception):
     """A bag that cannot be written or read as asked."""
 
 
+def _unreadable_errors() -> tuple[type[BaseException], ...]:
+    """What the MCAP, YAML and decompression libraries raise on a corrupt or foreign file.
+
+    A bag's bytes are input: these become :class:`BagError` at the reader's boundary.
+    """
+    import struct
+
+    from mcap.exceptions import McapError
+
+    errors: list[type[BaseException]] = [McapError, struct.error, EOFError, ValueError,
+                                         yaml.YAMLError]
+    try:
+        import zstandard
+
+        errors.append(zstandard.ZstdError)
+    except ImportError:  # pragma: no cover - zstd bags are then unreadable anyway
+        pass
+    return tuple(errors)
+
+
 # --------------------------------------------------------------------------- type names
 
 
@@ -495,6 +515,7 @@ class BagWriter:
         self._start = NO_MESSAGES_START
         self._end = 0
         self._closed = False
+        self._before_close: list[Any] = []
         self._stream = self.path.open("wb")
         try:
             self._writer = Writer(self._stream, chunk_size=chunk_size,
@@ -642,10 +663,26 @@ class BagWriter:
         """The ``serialized_metadata`` text: :meth:`metadata` as yaml-cpp dumps it."""
         return dump_yaml(self.metadata())
 
+    def before_close(self, callback: Any) -> None:
+        """Have ``callback()`` called when the bag closes, while topics can still be added."""
+        self._check_open()
+        self._before_close.append(callback)
+
     def close(self) -> None:
-        """Write the final rosbag2 record, the summary and metadata.yaml; idempotent."""
+        """Complete the bag: before_close callbacks, rosbag2 record, summary, metadata.yaml.
+
+        Idempotent; the bag is complete even if a callback raises.
+        """
         if self._closed:
             return
+        callbacks, self._before_close = self._before_close, []
+        try:
+            for callback in callbacks:
+                callback()
+        finally:
+            self._finish()
+
+    def _finish(self) -> None:
         self._closed = True
         try:
             self._writer.add_metadata("rosbag2", {"serialized_metadata": self.metadata_yaml()})
@@ -750,6 +787,14 @@ class BagReader:
         """The type name of a topic."""
         return self.topics[topic].type_name
 
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """The metadata's ``custom_data`` string pairs ({} when absent or malformed)."""
+        custom = (self.metadata or {}).get("custom_data")
+        if not isinstance(custom, Mapping):
+            return {}
+        return {str(k): str(v) for k, v in custom.items() if v is not None}
+
     def messages(self, topics: Iterable[str] | None = None, *, decode: bool | None = None,
                  skip_unknown: bool | None = None, start_ns: int | None = None,
                  end_ns: int | None = None) -> Iterator[BagMessage]:
@@ -791,9 +836,15 @@ class BagReader:
             raise FileNotFoundError(f"no bag at {self.path}")
         meta_path = self.path / "metadata.yaml"
         if meta_path.is_file():
-            self.metadata_yaml = meta_path.read_text(encoding="utf-8")
-            document = yaml.safe_load(self.metadata_yaml) or {}
-            info = document.get("rosbag2_bagfile_information", document)
+            try:
+                self.metadata_yaml = meta_path.read_text(encoding="utf-8")
+                document = yaml.safe_load(self.metadata_yaml) or {}
+            except (UnicodeDecodeError, yaml.YAMLError) as error:
+                raise BagError(f"{meta_path} is not YAML: {_first_line(error)}") from None
+            info = document.get("rosbag2_bagfile_information", document) if isinstance(
+                document, dict) else None
+            if not isinstance(info, dict):
+                raise BagError(f"{meta_path} does not hold rosbag2 bag information")
             self.metadata = info
             self._metadata_from_yaml = True
             if info.get("storage_identifier", "mcap") != "mcap":
@@ -802,7 +853,10 @@ class BagReader:
             if info.get("compression_mode"):
                 raise BagError(f"{self.path}: rosbag2 {info.get('compression_mode')} "
                                "compression is not supported")
-            files = [self.path / Path(p).name for p in info.get("relative_file_paths", [])]
+            relative = info.get("relative_file_paths") or []
+            if not isinstance(relative, list) or not all(isinstance(p, str) for p in relative):
+                raise BagError(f"{meta_path}: relative_file_paths is not a list of file names")
+            files = [self.path / Path(p).name for p in relative]
             missing = [str(f) for f in files if not f.is_file()]
             if missing:
                 raise BagError(f"{self.path}: files listed in metadata.yaml missing: {missing}")
@@ -814,6 +868,12 @@ class BagReader:
         return files
 
     def _read_summary(self, file: Path) -> None:
+        try:
+            self._read_file_summary(file)
+        except _unreadable_errors() as error:
+            raise BagError(f"{file} is not a readable MCAP bag: {_first_line(error)}") from None
+
+    def _read_file_summary(self, file: Path) -> None:
         from mcap.reader import make_reader
 
         with file.open("rb") as stream:
@@ -873,11 +933,22 @@ class BagReader:
                 text = record.metadata["serialized_metadata"]
         if text:
             self.metadata_yaml = text
-            loaded = yaml.safe_load(text)
+            try:
+                loaded = yaml.safe_load(text)
+            except yaml.YAMLError as error:
+                raise BagError(f"the rosbag2 metadata record is not YAML: "
+                               f"{_first_line(error)}") from None
             self.metadata = loaded if isinstance(loaded, dict) else None
 
     def _file_messages(self, file: Path, topics: list[str] | None, start_ns: int | None,
                        end_ns: int | None) -> Iterator[tuple[str, str, int, str, bytes]]:
+        try:
+            yield from self._file_records(file, topics, start_ns, end_ns)
+        except _unreadable_errors() as error:
+            raise BagError(f"{file}: unreadable message data: {_first_line(error)}") from None
+
+    def _file_records(self, file: Path, topics: list[str] | None, start_ns: int | None,
+                      end_ns: int | None) -> Iterator[tuple[str, str, int, str, bytes]]:
         if file in self.incomplete_files:
             yield from _linear_messages(file, topics, start_ns, end_ns)
             return
@@ -890,6 +961,11 @@ class BagReader:
                     log_time_order=True):
                 yield (channel.topic, schema.name if schema else "", message.log_time,
                        channel.message_encoding, message.data)
+
+
+def _first_line(error: BaseException) -> str:
+    """An exception's message on one line (YAML errors span several)."""
+    return " ".join(str(error).split()) or type(error).__name__
 
 
 def _records(file: Path, complete: list[bool]) -> Iterator[Any]:

@@ -159,9 +159,27 @@ CONTROLLER_OUTPUTS = ("/candidate_timing", "/adapted_timing", "/feasibility_regi
 
 
 class Recorder:
-    """An rclpy node that writes every topic it sees to a rosbag2-layout MCAP bag."""
+    """An rclpy node that writes every topic it sees to a rosbag2-layout MCAP bag.
 
-    def __init__(self, node, writer) -> None:
+    Each channel carries the QoS its publishers offer, as rosbag2 records it: the profiles
+    ``get_publishers_info_by_topic`` reports, so that a player offers transient-local topics
+    (``footstep_plan``, ``external_wrench``) as transient-local again. A topic's channel is
+    added at its first message, when its publishers are discovered; a topic that had a
+    publisher but no message gets its channel when the bag closes, with the profiles last seen
+    by :meth:`discover` if its publishers are gone by then. Should the graph not know the
+    publisher of a first message yet, the channel takes the QoS of our subscription.
+
+    Args:
+        node: the recording node.
+        writer: the :class:`~ismpc_ros.bag.BagWriter`, open.
+        topics: topic -> type name to record from the start (default: GRAPH_TOPICS).
+        on_message: called as ``on_message(topic, data, log_time_ns)`` after each message
+            heard is written (not for those given to :meth:`record`).
+
+    """
+
+    def __init__(self, node, writer, topics: dict[str, str] | None = None,
+                 on_message: Any = None) -> None:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         from .bag import message_class
@@ -172,13 +190,18 @@ class Recorder:
         self.subscribed: set[str] = set()
         self.subscriptions: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
+        self.types: dict[str, str] = {}
+        self.on_message = on_message
         self._message_class = message_class
+        self._channels: set[str] = set()
+        self._last_offered: dict[str, list[dict[str, Any]]] = {}
         self._qos = {"/footstep_plan": LATCHED_QOS, "/external_wrench": LATCHED_QOS}
         # keep everything: the recorder must not lose a cycle when it falls behind
         self._default_qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                                        history=HistoryPolicy.KEEP_LAST, depth=5000)
-        for topic, type_name in GRAPH_TOPICS.items():
+        for topic, type_name in (GRAPH_TOPICS if topics is None else topics).items():
             self.subscribe(topic, type_name)
+        writer.before_close(self.finish)
 
     def subscribe(self, topic: str, type_name: str) -> None:
         """Record one more topic (raw CDR, decoded later)."""
@@ -188,16 +211,55 @@ class Recorder:
         if cls is None:
             return
         self.subscribed.add(topic)
-        self.writer.add_topic(topic, type_name)
+        self.types[topic] = type_name
         qos = self._qos.get(topic, self._default_qos)
 
         def on_message(data: bytes, topic: str = topic) -> None:
             now = time.time_ns()
-            self.writer.write(topic, data, now)
-            self.counts[topic] = self.counts.get(topic, 0) + 1
+            self.record(topic, data, now)
+            if self.on_message is not None:
+                self.on_message(topic, data, now)
 
         self.subscriptions[topic] = self.node.create_subscription(cls, topic, on_message, qos,
                                                                   raw=True)
+
+    def record(self, topic: str, message: Any, log_time_ns: int | None = None,
+               type_name: str | None = None) -> None:
+        """Write one message (CDR bytes or a ROS message) heard or published on `topic`."""
+        now = time.time_ns() if log_time_ns is None else log_time_ns
+        if topic not in self._channels:
+            if type_name is not None or not isinstance(message, (bytes, bytearray, memoryview)):
+                from .bag import type_name_of
+
+                self.types.setdefault(topic, type_name or type_name_of(message))
+            self._add_channel(topic, self.offered_qos(topic) or self._last_offered.get(topic)
+                              or self._subscription_qos(topic))
+        self.writer.write(topic, message, now)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def offered_qos(self, topic: str) -> list[dict[str, Any]]:
+        """The QoS profiles the topic's publishers offer, normalized; [] when none is known."""
+        from .bag import qos_profiles_list
+
+        infos = sorted(self.node.get_publishers_info_by_topic(topic),
+                       key=lambda info: (info.node_namespace, info.node_name))
+        return qos_profiles_list([info.qos_profile for info in infos]) if infos else []
+
+    def _subscription_qos(self, topic: str) -> list[dict[str, Any]]:
+        from .bag import qos_profiles_list
+
+        return qos_profiles_list(self._qos.get(topic, self._default_qos))
+
+    def _add_channel(self, topic: str, profiles: list[dict[str, Any]]) -> None:
+        self.writer.add_topic(topic, self.types[topic], profiles)
+        self._channels.add(topic)
+
+    def finish(self) -> None:
+        """Add the channels of topics that had a publisher but no message (bag closing)."""
+        for topic in sorted(self.subscribed - self._channels):
+            profiles = self.offered_qos(topic) or self._last_offered.get(topic)
+            if profiles:
+                self._add_channel(topic, profiles)
 
     def connected(self, extra_outputs: tuple[str, ...] = ()) -> bool:
         """True when every controller output topic has its publisher matched to us."""
@@ -205,10 +267,14 @@ class Recorder:
                    for t in CONTROLLER_OUTPUTS + extra_outputs)
 
     def discover(self) -> None:
-        """Subscribe to topics that appeared since the last call."""
+        """Subscribe to topics that appeared since the last call; note the QoS offered."""
         for topic, types in self.node.get_topic_names_and_types():
             if types and topic not in self.subscribed and not topic.startswith("/rosout"):
                 self.subscribe(topic, types[0])
+        for topic in self.subscribed:
+            profiles = self.offered_qos(topic)
+            if profiles:
+                self._last_offered[topic] = profiles
 
 
 #: how long to keep spinning once our side has matched every publisher [s]: a match seen by

@@ -580,6 +580,141 @@ def test_empty_bag(tmp_path):
     assert reader.metadata["starting_time"]["nanoseconds_since_epoch"] == 2**63 - 1
 
 
+def test_a_closing_bag_runs_its_callbacks_and_is_complete_even_if_one_raises(tmp_path):
+    writer = BagWriter(tmp_path / "hooked.mcap")
+    writer.before_close(lambda: writer.add_topic("/late", "std_msgs/msg/String"))
+
+    def fail() -> None:
+        raise RuntimeError("callback failed")
+
+    writer.before_close(fail)
+    with pytest.raises(RuntimeError, match="callback failed"):
+        writer.close()
+    writer.close()  # idempotent
+    reader = BagReader(tmp_path / "hooked.mcap")
+    assert set(reader.topics) == {"/late"} and reader.incomplete_files == []
+
+
+# ------------------------------------------------------------------ unreadable input
+
+
+def test_corrupt_files_are_a_bag_error_never_another_exception(tmp_path):
+    """Truncations and byte flips of a real bag, seeded: only BagError (or a good read)."""
+    import random
+
+    source = Path(__file__).resolve().parent / "logs" / "nao_nominal.mcap"
+    data = source.read_bytes()
+    rng = random.Random(7)
+    outcomes = {"read": 0, "BagError": 0}
+    for trial in range(60):
+        corrupt = bytearray(data)
+        if trial % 3 == 0:
+            corrupt = corrupt[:rng.randrange(len(corrupt))]
+        else:  # flips outside the message data (that decodes to other values or fails in C)
+            for _ in range(rng.choice((1, 5, 50))):
+                where = rng.choice((rng.randrange(0, 600), rng.randrange(len(data) - 6000,
+                                                                         len(data))))
+                corrupt[where] = rng.randrange(256)
+        path = tmp_path / f"corrupt_{trial}.mcap"
+        path.write_bytes(bytes(corrupt))
+        try:
+            with BagReader(path, decode=False) as reader:
+                list(reader.messages())
+                _ = reader.custom_data
+            outcomes["read"] += 1
+        except BagError:
+            outcomes["BagError"] += 1
+    assert outcomes["BagError"] > 0 and sum(outcomes.values()) == 60
+
+
+@pytest.mark.parametrize(("name", "content", "match"), [
+    ("empty.mcap", b"", "not a readable MCAP bag"),
+    ("random.mcap", bytes(range(256)) * 8, "invalid magic"),
+])
+def test_a_file_that_is_no_mcap_is_a_bag_error(tmp_path, name, content, match):
+    (tmp_path / name).write_bytes(content)
+    with pytest.raises(BagError, match=match):
+        BagReader(tmp_path / name)
+
+
+@pytest.mark.parametrize(("metadata", "match"), [
+    (b"\xff\xfe", "is not YAML"),
+    (b"rosbag2_bagfile_information: [1,\n", "is not YAML"),
+    (b"- a\n- b\n", "does not hold rosbag2 bag information"),
+    (b"rosbag2_bagfile_information:\n  relative_file_paths: 3\n", "not a list"),
+])
+def test_a_bad_metadata_yaml_is_a_bag_error(tmp_path, metadata, match):
+    (tmp_path / "metadata.yaml").write_bytes(metadata)
+    with pytest.raises(BagError, match=match):
+        BagReader(tmp_path)
+
+
+def test_custom_data_is_empty_when_absent_or_malformed(tmp_path, sample_bag):
+    path, _ = sample_bag
+    assert BagReader(path).custom_data == {}
+    (tmp_path / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  custom_data: [1, 2]\n  relative_file_paths: []\n")
+    (tmp_path / "x.mcap").write_bytes(path.read_bytes())
+    assert BagReader(tmp_path).custom_data == {}
+
+
+# ---------------------------------------------------- the recorder: offered QoS of each topic
+
+
+@pytest.mark.ros
+def test_the_recorder_writes_the_qos_each_topic_is_offered_with(tmp_path, monkeypatch):
+    """Transient-local footstep_plan and external_wrench, volatile cycle topics, as offered."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ismpc_ros.graph import Recorder
+    from ismpc_ros.nodes.common import CYCLE_QOS, LATCHED_QOS
+
+    domain = 221 + os.getpid() % 10
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        talker = rclpy.create_node("qos_talker", context=context)
+        listener = rclpy.create_node("qos_recorder", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(talker)
+        executor.add_node(listener)
+        plan = talker.create_publisher(NavPath, "/footstep_plan", LATCHED_QOS)
+        wrench = talker.create_publisher(WrenchStamped, "/external_wrench", LATCHED_QOS)
+        state = talker.create_publisher(Odometry, "/com_state", CYCLE_QOS)
+        talker.create_publisher(Twist, "/cmd_vel", 10)  # offered, never published on
+        plan.publish(NavPath())  # before the recorder exists: it joins late
+        wrench.publish(WrenchStamped())
+        with BagWriter(tmp_path / "qos.mcap") as writer:
+            recorder = Recorder(listener, writer)
+            for _ in range(600):  # bounded by spins, not by a clock
+                executor.spin_once(timeout_sec=0.05)
+                if recorder.subscriptions["/com_state"].get_publisher_count() and (
+                        "/com_state" not in recorder.counts):
+                    state.publish(Odometry())
+                if {"/footstep_plan", "/external_wrench", "/com_state"} <= set(recorder.counts):
+                    break
+            assert {"/footstep_plan", "/external_wrench", "/com_state"} <= set(recorder.counts)
+        talker.destroy_node()
+        listener.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    topics = BagReader(tmp_path / "qos.mcap").topics
+
+    def durability(topic):
+        return [q["durability"] for q in topics[topic].offered_qos_profiles]
+
+    assert durability("/footstep_plan") == ["transient_local"]
+    assert durability("/external_wrench") == ["transient_local"]
+    assert durability("/com_state") == ["volatile"]
+    assert durability("/cmd_vel") == ["volatile"] and topics["/cmd_vel"].message_count == 0
+    assert topics["/footstep_plan"].offered_qos_profiles[0]["reliability"] == "reliable"
+    # topics nobody offered are not in the bag (rosbag2 records what it discovers)
+    assert "/diagnostics" not in topics
+
+
 # ----------------------------------------------------------------- independent readers
 
 
