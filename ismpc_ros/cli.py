@@ -1,37 +1,88 @@
-"""Command line of ismpc_ros: ``python -m ismpc_ros {simulate,bench}``.
+"""Command line of ismpc_ros: ``python -m ismpc_ros {simulate,sweep,demo,replay,...}``.
 
-Every error a user can cause (unknown robot, parameter out of range, malformed push) is reported
-as one line on stderr with exit code 2, never as a traceback.
+Every error a user can cause (unknown robot, parameter out of range, malformed push, unreadable
+bag, unwritable output) is reported as one line ``error: ...`` on stderr with exit code 2, never
+as a traceback. Inputs are validated before any work starts, against documented bounds:
+
+- simulated durations (simulate, demo, a sweep's runs): at most MAX_DURATION_S = 600 s;
+- push forces: finite, at most MAX_FORCE_N = 10 kN per axis; push start and duration: finite,
+  >= 0 and within MAX_DURATION_S;
+- walking velocities: finite, of magnitude at most MAX_SPEED_MPS = 5 m/s (the nodes clamp a
+  velocity command to the robot's own limits; the command line only refuses nonsense);
+- bench ticks: MIN_TICKS (1000) to MAX_TICKS (100000); sweep workers: 1 to MAX_WORKERS (64);
+  scan steps: 1 N to 1000 N (sweep.RESOLUTION_N to sweep.SEARCH_LIMIT_N);
+- the demo's real-time factor: 0 (lock-step) or 0.1 to 100.
+
+Errors are caught at one place, :func:`main`: IsmpcError (ConfigError and the others), BagError,
+OSError, YAML errors and argument parsing errors. Anything else is a bug and keeps its
+traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
+import yaml
+
+from .bag import BagError
+from .bench import MIN_TICKS
 from .controllers import CONTROLLERS, run_controller, with_footprint
+from .core.config import RobotConfig
 from .core.errors import ConfigError, IsmpcError
 from .core.simulation import Push
 from .robots import load_robot
-from .sweep import FAST_ZMP_MPS
+from .sweep import FAST_ZMP_MPS, RECOVERY_TIME_S, RESOLUTION_N, SEARCH_LIMIT_N
+
+#: longest simulated time of simulate and demo, and of one sweep run [s]
+MAX_DURATION_S = 600.0
+#: largest push force on each axis [N]
+MAX_FORCE_N = 10_000.0
+#: largest walking speed the command line accepts [m/s]
+MAX_SPEED_MPS = 5.0
+#: most receding-horizon ticks per bench row
+MAX_TICKS = 100_000
+#: most sweep processes
+MAX_WORKERS = 64
+#: slowest real-time factor of the demo besides 0 (lock-step)
+MIN_REAL_TIME_FACTOR = 0.1
+MAX_REAL_TIME_FACTOR = 100.0
+
+
+class UsageError(ValueError):
+    """A command line argparse refuses (unknown option, value of the wrong type...)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that raises UsageError instead of printing usage and exiting."""
+
+    def error(self, message: str) -> NoReturn:
+        """Raise the refusal, for main to report on one line."""
+        raise UsageError(f"{self.prog}: {message}")
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="python -m ismpc_ros",
-        description="IS-MPC gait generation with feasibility-driven step timing adaptation.")
+        description="IS-MPC gait generation with feasibility-driven step timing adaptation. "
+                    "Bad input exits with code 2 and one line on stderr.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sim = sub.add_parser("simulate", help="walk the LIP in closed loop, optionally pushed")
     sim.add_argument("--robot", default="hrp4", help="params/<robot>.yaml (hrp4, nao)")
     sim.add_argument("--duration", type=float, default=10.0, metavar="S",
-                     help="simulated time [s] (default 10)")
+                     help=f"simulated time [s], in (0, {MAX_DURATION_S:g}] (default 10)")
     sim.add_argument("--velocity", type=float, nargs=2, metavar=("VX", "VY"),
-                     help="walking velocity [m/s] (default: the robot's walk_velocity_mps)")
+                     help="walking velocity [m/s] (default: the robot's walk_velocity_mps), of "
+                          f"magnitude at most {MAX_SPEED_MPS:g} m/s")
     sim.add_argument("--push", type=float, nargs=4, metavar=("FX", "FY", "T0", "DUR"),
-                     help="force [N] on the CoM from T0 [s] for DUR [s]")
+                     help=f"force [N] on the CoM from T0 [s] for DUR [s] (|FX|, |FY| <= "
+                          f"{MAX_FORCE_N:g} N; T0, DUR in [0, {MAX_DURATION_S:g}] s)")
     sim.add_argument("--sta", choices=("on", "off"), default="on",
                      help="step timing adaptation (default on; off still records F_est)")
     sim.add_argument("--controller", choices=CONTROLLERS,
@@ -50,16 +101,19 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--controller", choices=CONTROLLERS, default="ismpc-sta")
     sw.add_argument("--axis", choices=("x", "y"), required=True)
     sw.add_argument("--push-time", type=float, default=2.7, metavar="T0",
-                    help="push start [s] (default 2.7: start of a single support)")
+                    help="push start [s] (default 2.7: start of a single support); each run "
+                         f"lasts T0 + DUR + {RECOVERY_TIME_S:g} s, at most {MAX_DURATION_S:g} s")
     sw.add_argument("--push-duration", type=float, default=0.1, metavar="DUR",
                     help="push duration [s] (default 0.1)")
     sw.add_argument("--footprint", type=float, metavar="D",
                     help="ZMP region size d_z on both axes [m]")
-    sw.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    sw.add_argument("--workers", type=int, default=2,
+                    help=f"processes, 1 to {MAX_WORKERS} (default 2)")
     sw.add_argument("--scan", type=float, metavar="STEP",
-                    help="scan up from 0 N in STEP newtons before bisecting: the interval "
-                    "withstood up to the first failure the scan meets (holes narrower than STEP "
-                    "can slip through; default: bisect [0, 1000] N)")
+                    help=f"scan up from 0 N in STEP newtons ({RESOLUTION_N:g} to "
+                    f"{SEARCH_LIMIT_N:g}) before bisecting: the interval withstood up to the "
+                    "first failure the scan meets (holes narrower than STEP can slip through; "
+                    f"default: bisect [0, {SEARCH_LIMIT_N:g}] N)")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a parameter of the params file (repeatable)")
     sw.add_argument("--json", metavar="OUT", help="write the interval and every run as JSON")
@@ -71,15 +125,19 @@ def _parser() -> argparse.ArgumentParser:
                     "frontal 12 N push at 2.7 s for nao)")
     dm.add_argument("--no-push", action="store_true", help="walk without a push")
     dm.add_argument("--sta", choices=("on", "off"), default="on")
-    dm.add_argument("--duration", type=float, default=8.0, metavar="S")
+    dm.add_argument("--duration", type=float, default=8.0, metavar="S",
+                    help=f"simulated time [s], in (0, {MAX_DURATION_S:g}] (default 8)")
     dm.add_argument("--real-time-factor", type=float, default=1.0, metavar="R",
                     help="pace the plant's cycles at R times real time like a robot's loop "
-                    "(default 1); 0 runs lock-step as fast as the controller answers")
+                    f"(default 1; {MIN_REAL_TIME_FACTOR:g} to {MAX_REAL_TIME_FACTOR:g}); 0 runs "
+                    "lock-step as fast as the controller answers")
     dm.add_argument("--out", default="out/demo", metavar="DIR")
 
     rp = sub.add_parser("replay", help="replay a bag into the node graph, validate each cycle")
     rp.add_argument("bag", help="an MCAP bag in rosbag2's layout (file or bag directory)")
-    rp.add_argument("--robot", default="nao")
+    rp.add_argument("--robot", default=None,
+                    help="the robot (default: the one the bag was recorded with; another one "
+                         "is refused)")
     rp.add_argument("--report", metavar="OUT.json", help="write the validation report")
     rp.add_argument("--out", default="out/replay", metavar="DIR")
 
@@ -103,10 +161,149 @@ def _parser() -> argparse.ArgumentParser:
     fig.add_argument("--out", default="doc/figures", metavar="DIR")
 
     bench = sub.add_parser("bench", help="print per-tick costs of the controllers")
-    bench.add_argument("--ticks", type=int, default=1000,
-                       help="receding-horizon ticks per row (at least 1000)")
+    bench.add_argument("--ticks", type=int, default=MIN_TICKS,
+                       help=f"receding-horizon ticks per row, {MIN_TICKS} to {MAX_TICKS}")
     bench.add_argument("--json", metavar="OUT", help="also write the figures as JSON")
     return parser
+
+
+# ------------------------------------------------------------------------------ validation
+
+
+def _in_range(key: str, value: float, low: float, high: float, unit: str,
+              low_open: bool = False) -> float:
+    """Value, when finite and in [low, high] ((low, high] with low_open)."""
+    above = value > low if low_open else value >= low
+    if not (math.isfinite(value) and above and value <= high):
+        bracket = "(" if low_open else "["
+        raise ConfigError(key, value, f"must be a finite number in {bracket}{low:g}, {high:g}] "
+                          f"{unit}".rstrip())
+    return value
+
+
+def check_duration(key: str, value: float) -> float:
+    """A simulated duration in (0, MAX_DURATION_S] s."""
+    return _in_range(key, value, 0.0, MAX_DURATION_S, "s", low_open=True)
+
+
+def check_velocity(velocity: list[float] | None) -> tuple[float, float] | None:
+    """A walking velocity: finite, of magnitude at most MAX_SPEED_MPS."""
+    if velocity is None:
+        return None
+    vx, vy = velocity
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        raise ConfigError("velocity", velocity, "is not finite")
+    if math.hypot(vx, vy) > MAX_SPEED_MPS:
+        raise ConfigError("velocity", velocity, f"exceeds {MAX_SPEED_MPS:g} m/s (the nodes "
+                          "clamp a command to the robot's limits; this is no walking speed)")
+    return vx, vy
+
+
+def check_push(values: list[float] | tuple[float, ...] | None) -> Push | None:
+    """A push (FX, FY, T0, DUR): finite, |F| <= MAX_FORCE_N, T0 and DUR in [0, MAX_DURATION_S]."""
+    if values is None:
+        return None
+    fx, fy, t0, duration = values
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError("push", list(values), "must be finite numbers")
+    if max(abs(fx), abs(fy)) > MAX_FORCE_N:
+        raise ConfigError("push", list(values), f"force above {MAX_FORCE_N:g} N")
+    if not (0.0 <= t0 <= MAX_DURATION_S and 0.0 <= duration <= MAX_DURATION_S):
+        raise ConfigError("push", list(values), f"start and duration must be in "
+                          f"[0, {MAX_DURATION_S:g}] s")
+    return Push((fx, fy), t0, duration)
+
+
+def check_scan(step: float | None) -> float | None:
+    """A sweep's scan step in [RESOLUTION_N, SEARCH_LIMIT_N], or None."""
+    if step is None:
+        return None
+    return _in_range("scan", step, RESOLUTION_N, SEARCH_LIMIT_N, "N")
+
+
+def check_count(key: str, value: int, low: int, high: int) -> int:
+    """An integer count in [low, high]."""
+    if not low <= value <= high:
+        raise ConfigError(key, value, f"must be an integer in [{low}, {high}]")
+    return value
+
+
+def check_sweep_push(push_time_s: float, push_duration_s: float) -> None:
+    """A sweep's push timing: valid, and its runs within MAX_DURATION_S."""
+    _in_range("push-time", push_time_s, 0.0, MAX_DURATION_S, "s")
+    _in_range("push-duration", push_duration_s, 0.0, MAX_DURATION_S, "s")
+    if push_time_s + push_duration_s + RECOVERY_TIME_S > MAX_DURATION_S:
+        raise ConfigError("push-time", push_time_s, f"a run would last past "
+                          f"{MAX_DURATION_S:g} s (push end + {RECOVERY_TIME_S:g} s)")
+
+
+def check_footprint(footprint_m: float | None) -> float | None:
+    """A ZMP region size: finite and positive (its range is the params file's)."""
+    if footprint_m is not None and not (math.isfinite(footprint_m) and footprint_m > 0.0):
+        raise ConfigError("footprint", footprint_m, "must be a positive number of meters")
+    return footprint_m
+
+
+def check_backend(backend: str | None) -> str | None:
+    """A QP backend installed here, or None."""
+    if backend is None:
+        return None
+    from .core.qp_backends import installed_backends
+
+    installed = installed_backends()
+    if backend not in installed:
+        raise ConfigError("backend", backend, f"not installed (installed: "
+                          f"{', '.join(installed) or 'none'})")
+    return backend
+
+
+def output_directory(path: str) -> Path:
+    """The directory, created, refused when it cannot be written.
+
+    Raises:
+        ConfigError: not writable.
+        OSError: cannot be created (a file in the way, no such parent...).
+
+    """
+    directory = Path(path)
+    directory.mkdir(parents=True, exist_ok=True)
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise ConfigError("out", path, "is not a writable directory")
+    return directory
+
+
+def output_file(key: str, path: str | None) -> Path | None:
+    """A file to write later: its directory created and writable, itself not a directory."""
+    if path is None:
+        return None
+    target = Path(path)
+    if target.is_dir():
+        raise ConfigError(key, path, "is a directory")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if not os.access(target.parent, os.W_OK | os.X_OK) or (
+            target.exists() and not os.access(target, os.W_OK)):
+        raise ConfigError(key, path, "cannot be written")
+    return target
+
+
+def parse_overrides(items: list[str]) -> dict[str, object]:
+    """KEY=VALUE pairs (values read as YAML scalars) for RobotConfig.replace.
+
+    Raises:
+        ConfigError: not KEY=VALUE, or a VALUE that is not YAML.
+
+    """
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError("set", item, "must read KEY=VALUE")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, "problem", None) or "malformed"
+            raise ConfigError(key.strip(), value, f"is not a YAML value ({problem})") from None
+    return out
 
 
 def _controller(args: argparse.Namespace) -> str:
@@ -118,36 +315,28 @@ def _controller(args: argparse.Namespace) -> str:
     return args.controller
 
 
-def parse_overrides(items: list[str]) -> dict[str, object]:
-    """KEY=VALUE pairs (values read as YAML scalars) for RobotConfig.replace."""
-    import yaml
-
-    out: dict[str, object] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ConfigError("set", item, "must read KEY=VALUE")
-        out[key.strip()] = yaml.safe_load(value)
-    return out
+# -------------------------------------------------------------------------------- commands
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    config = with_footprint(load_robot(args.robot, parse_overrides(args.set)), args.footprint)
+    duration = check_duration("duration", args.duration)
+    velocity = check_velocity(args.velocity)
+    push = check_push(args.push)
+    config: RobotConfig = with_footprint(load_robot(args.robot, parse_overrides(args.set)),
+                                         check_footprint(args.footprint))
+    backend = check_backend(args.backend)
     controller = _controller(args)
-    push = Push(tuple(args.push[:2]), args.push[2], args.push[3]) if args.push else None
+    out = output_directory(args.out)
     settings = {
         "controller": controller,
         "robot": args.robot,
-        "duration_s": args.duration,
-        "velocity_mps": list(args.velocity or config.walk_velocity_mps),
+        "duration_s": duration,
+        "velocity_mps": list(velocity or config.walk_velocity_mps),
         "push": list(args.push) if args.push else None,
-        "backend": args.backend or config.qp_backend,
+        "backend": backend or config.qp_backend,
     }
-    result = run_controller(controller, config, args.duration,
-                            velocity_mps=tuple(args.velocity) if args.velocity else None,
-                            push=push, backend=args.backend, settings=settings)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    result = run_controller(controller, config, duration, velocity_mps=velocity, push=push,
+                            backend=backend, settings=settings)
     document = result.as_json()
     (out / "run.json").write_text(json.dumps(document))
     from .plotting import plot_run
@@ -188,6 +377,12 @@ def timing_summary(ticks: list[dict]) -> list[str]:
 DEFAULT_PUSHES = {"hrp4": (97.5, -136.5, 2.7, 0.1), "nao": (12.0, 0.0, 2.7, 0.1)}
 
 
+def demo_timeout_s(duration_s: float, real_time_factor: float) -> float:
+    """How long the demo's graph may run [s]: start-up, then twice the paced walk."""
+    pace = 1.0 / real_time_factor if real_time_factor > 0.0 else 5.0
+    return 120.0 + 2.0 * duration_s * pace
+
+
 def _demo(args: argparse.Namespace) -> int:
     from .graph import GraphRun, demo, format_summary
 
@@ -196,18 +391,19 @@ def _demo(args: argparse.Namespace) -> int:
         raise ConfigError("push", args.push, "--push and --no-push exclude each other")
     push = None if args.no_push else (tuple(args.push) if args.push
                                       else DEFAULT_PUSHES.get(args.robot))
-    if push is not None:
-        Push(push[:2], push[2], push[3])
-    if not (args.duration > 0.0):
-        raise ConfigError("duration", args.duration, "must be a positive number of seconds")
-    if not (0.0 <= args.real_time_factor <= 100.0):
-        raise ConfigError("real-time-factor", args.real_time_factor,
-                          "must be in [0, 100] (0: lock-step as fast as possible)")
-    summary = demo(GraphRun(robot=args.robot, duration_s=args.duration, push=push,
-                            sta=args.sta == "on", out_dir=Path(args.out),
-                            real_time_factor=args.real_time_factor))
+    check_push(push)
+    duration = check_duration("duration", args.duration)
+    rtf = args.real_time_factor
+    if not (rtf == 0.0 or MIN_REAL_TIME_FACTOR <= rtf <= MAX_REAL_TIME_FACTOR):
+        raise ConfigError("real-time-factor", rtf,
+                          f"must be 0 (lock-step as fast as possible) or in "
+                          f"[{MIN_REAL_TIME_FACTOR:g}, {MAX_REAL_TIME_FACTOR:g}]")
+    out = output_directory(args.out)
+    summary = demo(GraphRun(robot=args.robot, duration_s=duration, push=push,
+                            sta=args.sta == "on", out_dir=out, real_time_factor=rtf,
+                            timeout_s=demo_timeout_s(duration, rtf)))
     print(format_summary(summary))
-    (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     return 0
 
 
@@ -216,66 +412,86 @@ def _sweep(args: argparse.Namespace) -> int:
 
     overrides = parse_overrides(args.set)
     # validate everything before starting processes
-    with_footprint(load_robot(args.robot, overrides), args.footprint)
-    Push((0.0, 0.0), args.push_time, args.push_duration)
+    with_footprint(load_robot(args.robot, overrides), check_footprint(args.footprint))
+    check_sweep_push(args.push_time, args.push_duration)
+    workers = check_count("workers", args.workers, 1, MAX_WORKERS)
+    scan = check_scan(args.scan)
+    json_out = output_file("json", args.json)
     spec = SweepSpec(args.robot, args.controller, args.axis, args.push_time,
                      args.push_duration, args.footprint, tuple(sorted(overrides.items())))
-    result = sweep(spec, workers=max(1, args.workers), scan_step_n=args.scan)
+    result = sweep(spec, workers=workers, scan_step_n=scan)
     lo, hi = result["interval_n"]
     print(f"{args.robot} {args.controller} {args.axis}: withstands [{lo:.1f}, {hi:.1f}] N "
           f"(push at {args.push_time:g} s for {args.push_duration:g} s, "
           f"{len(result['runs'])} runs, {result['wall_time_s']:.1f} s)")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2))
-        print(f"wrote {args.json}")
+    if json_out is not None:
+        json_out.write_text(json.dumps(result, indent=2))
+        print(f"wrote {json_out}")
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    from .replay import main as replay_main
+
+    if args.robot is not None:
+        load_robot(args.robot)
+    if not Path(args.bag).exists():
+        raise ConfigError("bag", args.bag, "no such file or directory")
+    output_directory(args.out)
+    report = output_file("report", args.report)
+    return replay_main(args.bag, args.robot, None if report is None else str(report), args.out)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from .sweep import SECTIONS, format_reproduction, reproduce
+
+    if args.section not in SECTIONS:
+        raise ConfigError("section", args.section, f"must be one of {', '.join(SECTIONS)}")
+    overrides = parse_overrides(args.set)
+    load_robot(SECTIONS[args.section]["robot"], overrides)
+    if args.push_time is not None:
+        check_sweep_push(args.push_time, 0.1)
+    scan = check_scan(args.scan)
+    json_out = output_file("json", args.json)
+    report = reproduce(args.section, overrides, push_time_s=args.push_time,
+                       require_recovery=args.require_recovery, scan_step_n=scan,
+                       fast_zmp_pass=not args.no_fast_zmp)
+    print(format_reproduction(report))
+    if json_out is not None:
+        json_out.write_text(json.dumps(report, indent=2))
+    return 0
+
+
+def _figures(args: argparse.Namespace) -> int:
+    from .figures import draw_all
+
+    for path in draw_all(output_directory(args.out)):
+        print(f"wrote {path}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import main as bench_main
+
+    ticks = check_count("ticks", args.ticks, MIN_TICKS, MAX_TICKS)
+    json_out = output_file("json", args.json)
+    return bench_main(ticks, None if json_out is None else str(json_out))
+
+
+COMMANDS = {"simulate": _simulate, "sweep": _sweep, "demo": _demo, "replay": _replay,
+            "reproduce": _reproduce, "figures": _figures, "bench": _bench}
+
+
+def one_line(error: BaseException) -> str:
+    """An error's message on one line (YAML and OS errors may span several)."""
+    return " ".join(str(error).split()) or type(error).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
-    args = _parser().parse_args(argv)
+    """Run the command line; returns the exit code (2 and one stderr line on bad input)."""
     try:
-        if args.command == "simulate":
-            return _simulate(args)
-        if args.command == "sweep":
-            return _sweep(args)
-        if args.command == "replay":
-            from .replay import main as replay_main
-
-            load_robot(args.robot)
-            if not Path(args.bag).exists():
-                raise ConfigError("bag", args.bag, "no such file or directory")
-            return replay_main(args.bag, args.robot, args.report, args.out)
-        if args.command == "demo":
-            return _demo(args)
-        if args.command == "reproduce":
-            from .sweep import SECTIONS, format_reproduction, reproduce
-
-            if args.section not in SECTIONS:
-                raise ConfigError("section", args.section,
-                                  f"must be one of {', '.join(SECTIONS)}")
-            overrides = parse_overrides(args.set)
-            load_robot(SECTIONS[args.section]["robot"], overrides)
-            report = reproduce(args.section, overrides, push_time_s=args.push_time,
-                               require_recovery=args.require_recovery, scan_step_n=args.scan,
-                               fast_zmp_pass=not args.no_fast_zmp)
-            print(format_reproduction(report))
-            if args.json:
-                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-                Path(args.json).write_text(json.dumps(report, indent=2))
-            return 0
-        if args.command == "figures":
-            from .figures import draw_all
-
-            for path in draw_all(args.out):
-                print(f"wrote {path}")
-            return 0
-        if args.command == "bench":
-            from .bench import main as bench_main
-
-            return bench_main(args.ticks, args.json)
-    except IsmpcError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        args = _parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (IsmpcError, BagError, OSError, yaml.YAMLError, UsageError) as exc:
+        print(f"error: {one_line(exc)}", file=sys.stderr)
         return 2
-    return 2

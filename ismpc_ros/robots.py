@@ -30,12 +30,16 @@ def load_robot(robot: str, overrides: dict[str, object] | None = None) -> RobotC
     """Load and validate ``params/<robot>.yaml``, with optional parameter overrides.
 
     Raises:
-        ConfigError: unknown robot (naming the known ones) or invalid file.
+        ConfigError: unknown robot (naming the known ones), or a file that is not readable
+            text, not YAML or holds an invalid parameter; or an invalid override.
 
     """
+    known = known_robots()
     path = params_directory() / f"{robot}.yaml"
-    if not path.is_file():
-        raise ConfigError("robot", robot,
-                          f"unknown robot (known: {', '.join(known_robots()) or 'none'})")
-    config = load_config(path)
+    if robot not in known or not path.is_file():
+        raise ConfigError("robot", robot, f"unknown robot (known: {', '.join(known) or 'none'})")
+    try:
+        config = load_config(path)
+    except (UnicodeDecodeError, OSError) as exc:
+        raise ConfigError("params_file", str(path), f"cannot be read as text: {exc}") from None
     return config.replace(**overrides) if overrides else config
