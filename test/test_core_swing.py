@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ismpc_ros.core.swing import SwingFoot
 
@@ -166,3 +170,55 @@ def test_a_single_support_too_short_to_swing_in_puts_the_foot_on_its_target(max_
     foot.advance(0.0, 0.01, liftoff_time_s=0.005, landing_time_s=0.005, target_xy=target)
     assert np.all(np.isfinite(foot.position)) and np.all(np.isfinite(foot.velocity))
     np.testing.assert_allclose(foot.position, [0.2, -0.12, 0.0])
+
+
+# --- any timing: never a non-finite state -----------------------------------------------------
+def finite_state(foot: SwingFoot) -> bool:
+    return bool(np.all(np.isfinite(foot.position)) and np.all(np.isfinite(foot.velocity)))
+
+
+times = st.one_of(st.floats(-1e12, 1e12, allow_nan=False),
+                  st.sampled_from([math.inf, -math.inf, math.nan, 0.0, 1e-12, -1e-12]))
+coordinates = st.one_of(st.floats(-1e9, 1e9, allow_nan=False),
+                        st.sampled_from([math.inf, math.nan]))
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(start=st.floats(-1e6, 1e6, allow_nan=False), dt=st.floats(1e-12, 10.0),
+       liftoff=times, landing=times, target=st.tuples(coordinates, coordinates),
+       speed=st.sampled_from([None, 1.0, 1e-3]), ticks=st.integers(1, 6),
+       drift=st.floats(-2.0, 2.0))
+def test_any_timing_keeps_the_foot_finite(start, dt, liftoff, landing, target, speed, ticks,
+                                          drift):
+    # past or future landings, zero-length or inverted swings, landings that keep moving, no
+    # landing at all (inf), non-finite targets: the foot stays finite, on the ground at rest
+    # when nothing can be timed
+    foot = SwingFoot(np.array([0.1, -0.1, 0.0]), LIFT, speed)
+    for k in range(ticks):
+        t = start + k * dt
+        foot.advance(t, t + dt, liftoff, landing + k * drift, np.array(target))
+        assert finite_state(foot), (k, foot.position, foot.velocity)
+    if not (math.isfinite(liftoff) and math.isfinite(landing)):
+        np.testing.assert_array_equal(foot.velocity, np.zeros(3))
+        assert foot.position[2] == 0.0
+
+
+@pytest.mark.parametrize("max_speed", [None, 1.0])
+def test_without_a_landing_the_foot_goes_down_where_it_is(max_speed):
+    # mid-swing, the plan ends (no next footstep: an infinite landing time)
+    foot = SwingFoot(np.array([0.0, -0.1, 0.0]), LIFT, max_speed)
+    run(foot, 0.2, 0.35, 0.01, LIFTOFF, LANDING, lambda t: (0.2, -0.1))
+    assert foot.position[2] > 0.01
+    where = foot.position[:2].copy()
+    for k in range(40):
+        foot.advance(0.35 + 0.01 * k, 0.36 + 0.01 * k, LIFTOFF, math.inf, np.array([0.2, -0.1]))
+        np.testing.assert_allclose(foot.position, [*where, 0.0])
+        np.testing.assert_array_equal(foot.velocity, np.zeros(3))
+
+
+@pytest.mark.parametrize("max_speed", [None, 1.0])
+def test_a_landing_in_the_past_puts_the_foot_on_its_target(max_speed):
+    foot = SwingFoot(np.array([0.0, -0.1, 0.0]), LIFT, max_speed)
+    foot.advance(5.0, 5.01, liftoff_time_s=0.2, landing_time_s=0.5, target_xy=np.array([0.3, 0.1]))
+    np.testing.assert_allclose(foot.position, [0.3, 0.1, 0.0])
+    np.testing.assert_array_equal(foot.velocity, np.zeros(3))
