@@ -254,3 +254,38 @@ def test_a_plan_published_mid_step_at_now_plus_half_seconds_is_followed(robot, s
         if not sta and when != landings[0][0]:
             assert when == pytest.approx(fs.landing_time_s, abs=1e-9)
     assert record.get("standing")
+
+
+@pytest.mark.parametrize("first_side", [LEFT, RIGHT])
+@pytest.mark.parametrize("robot, sta", [("hrp4", False), ("nao", True)])
+def test_a_new_plan_resumes_the_walk_from_rest(robot, sta, first_side):
+    cfg = robot_config(robot)
+    plan = forward_plan(cfg, 3, 0.05)
+    loop = ClosedLoop(cfg, timing_adapter=StepTimingAdapter(cfg) if sta else None,
+                      footstep_plan=plan)
+    for _ in range(int(round(4.0 / cfg.sampling_time_s))):
+        assert "fell" not in loop.step()
+    assert loop.schedule.is_standing
+    t = loop.time_s
+    feet = {side: loop.gait.feet[side][:2].copy() for side in (LEFT, RIGHT)}
+    half = 0.5 * cfg.foot_separation_m
+    lead = 2.0 * cfg.step_duration_s  # what check_plan_against_window asks from rest
+    again = []
+    for j in range(4):
+        side = first_side if j % 2 == 0 else -first_side
+        landing = t + lead + cfg.step_duration_s * j
+        again.append(CandidateFootstep(feet[side][0] + 0.05 * (j + 1), side * half, side,
+                                       landing, landing + cfg.double_support_duration_s))
+    check_plan_against_window(cfg, loop.schedule, t, again, False)
+    loop.follow_plan(again)
+    landed = []
+    for _ in range(int(round(6.0 / cfg.sampling_time_s))):
+        loop.schedule.window(loop.time_s).validate()
+        record = loop.step()
+        assert "fell" not in record, (record["t"], record["fell"])
+        if "landed" in record:
+            landed.append((record["landed"], record["support_footstep"]))
+    assert [side for side, _ in landed] == [fs.side for fs in again] + [-again[-1].side]
+    for (_, where), fs in zip(landed, again):
+        assert where == pytest.approx([fs.x_m, fs.y_m], abs=0.03)
+    assert record.get("standing") and np.all(np.isfinite(record["com"]))

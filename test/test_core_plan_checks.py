@@ -286,7 +286,7 @@ def test_steps_beyond_the_kinematic_limits_are_refused(axis, excess):
     accept(cfg, schedule, 0.7, [*plan[:2], *on_limit])
 
 
-def test_from_rest_the_first_step_needs_the_candidate_duration():
+def test_from_rest_the_first_step_needs_two_candidate_durations():
     cfg = robot_config("hrp4")
     schedule = standing_schedule(cfg)
     schedule.land(0.0, 0.0)  # the standing footstep: the walk is at rest
@@ -298,9 +298,10 @@ def test_from_rest_the_first_step_needs_the_candidate_duration():
         return [CandidateFootstep(0.05, half, LEFT, first_s, first_s + 0.2),
                 CandidateFootstep(0.1, -half, RIGHT, first_s + 0.5, first_s + 0.7)]
 
-    error = rejected(cfg, schedule, t, plan(t + 0.4))
-    assert error.index == 0 and "stands" in str(error)
-    accept(cfg, schedule, t, plan(t + cfg.step_duration_s))
+    for early in (t + 0.4, t + cfg.step_duration_s, t + 2 * cfg.step_duration_s - 0.01):
+        error = rejected(cfg, schedule, t, plan(early))
+        assert error.index == 0 and "stands" in str(error)
+    accept(cfg, schedule, t, plan(t + 2 * cfg.step_duration_s))
 
 
 # --- check_com_state --------------------------------------------------------------------------

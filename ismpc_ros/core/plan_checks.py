@@ -59,8 +59,11 @@ def check_plan_against_window(config: RobotConfig, schedule: GaitSchedule, t_s: 
     5. leave the current step enough time: when it is the first candidate (no target kept, or
        re-targeted), land after the current double support (in_double_support), at least
        T_s_min after the support's touch-down and at most T_s_max after t_s (a re-targeted
-       swing lands by T_s_max after the touch-down, merge() says); from rest, leave the
-       candidate duration T_s from t_s (the ZMP shifts to the support foot, then the swing);
+       swing lands by T_s_max after the touch-down, merge() says); from rest, land no sooner
+       than 2 T_s after t_s: the ZMP region stays on the midpoint until T_s before the first
+       landing, and the CoM, at rest anywhere in that region, needs a step's time to start
+       toward the support foot (IS-MPC is infeasible at once otherwise when the CoM rests
+       toward the swing foot);
     6. end a step of [T_s_min, T_s_max] after the candidate before it;
     7. obey the kinematic limits relative to the footstep before it.
 
@@ -118,11 +121,12 @@ def check_plan_against_window(config: RobotConfig, schedule: GaitSchedule, t_s: 
         fs = candidates[j]
         landing = fs.landing_time_s
         if j == 0 and merged.resumed:
-            if support.landing_time_s < t_s - tol:
+            if support.landing_time_s < t_s + config.step_duration_s - tol:
                 raise PlanError(
-                    f"landing_time_s = {landing:.6f} s: the robot stands, and the first step "
-                    f"needs the candidate duration T_s = {config.step_duration_s:g} s from "
-                    f"t = {t_s:.6f} s (the ZMP shifts to the support foot, then the swing)", i)
+                    f"landing_time_s = {landing:.6f} s: the robot stands, and its first step "
+                    f"lands no sooner than 2 T_s = {2.0 * config.step_duration_s:g} s after "
+                    f"t = {t_s:.6f} s (T_s for the CoM to leave the midpoint of the feet, T_s "
+                    "for the step)", i)
         elif j == 0:
             current_ds_end = schedule.support.ds_end_time_s
             if in_double_support and landing <= current_ds_end:
