@@ -167,7 +167,8 @@ class Recorder:
     added at its first message, when its publishers are discovered; a topic that had a
     publisher but no message gets its channel when the bag closes, with the profiles last seen
     by :meth:`discover` if its publishers are gone by then. Should the graph not know the
-    publisher of a first message yet, the channel takes the QoS of our subscription.
+    publisher of a first message yet, the channel takes the QoS of our subscription. Close the
+    bag before destroying the node (the last channels are added then).
 
     Args:
         node: the recording node.
