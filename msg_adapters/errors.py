@@ -26,7 +26,7 @@ from ismpc_ros.core.errors import IsmpcError, PlanError
 MAX_ABS_SI_VALUE = 1e6
 #: latest stamp accepted [ns] (31.7 years after the clock's start; a stamp is at least
 #: -MAX_STAMP_NS where negative times are meaningful, i.e. footsteps that landed before t = 0)
-MAX_STAMP_NS = 10**18
+MAX_STAMP_NS = 4 * 10**18  # beyond any builtin_interfaces/Time (int32 s), wall clocks too
 _SHOWN_CHARS = 80
 
 

@@ -133,6 +133,31 @@ def test_double_support_longer_than_step(tmp_path):
         load_config(write_params(tmp_path, params))
 
 
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_a_key_missing_from_a_robot_file_is_named(robot, tmp_path):
+    params = ros_parameters(robot)
+    del params["com_height_m"]
+    with pytest.raises(ConfigError, match="com_height_m") as caught:
+        load_config(write_params(tmp_path, params))
+    assert caught.value.key == "com_height_m"
+    assert caught.value.value is None
+
+
+def test_an_empty_params_file_is_refused(tmp_path):
+    path = tmp_path / "empty.yaml"
+    path.write_text("/**:\n  ros__parameters: {}\n")
+    with pytest.raises(ConfigError, match="robot_name"):
+        load_config(path)
+
+
+def test_a_binary_params_file_is_refused(tmp_path):
+    path = tmp_path / "binary.yaml"
+    path.write_bytes(bytes(range(256)) * 4)
+    with pytest.raises(ConfigError) as caught:
+        load_config(path)
+    assert caught.value.key == "params_file"
+
+
 def test_unknown_key(tmp_path):
     params = ros_parameters("hrp4")
     params["com_heigth_m"] = 0.75

@@ -582,8 +582,6 @@ REJECTED = [
      "encapsulation = '00070000'"),
     ("negative stamp", serialized_stamp_ns, _stamp_bytes(-1, 0), CdrError,
      r"header.stamp = -1000000000: stamp out of range"),
-    ("stamp beyond 1e18 ns", serialized_stamp_ns, _stamp_bytes(2**31 - 1, 0), CdrError,
-     "out of range"),
     ("stamp nanosec 1e9", serialized_stamp_ns, _stamp_bytes(1, 10**9), CdrError,
      r"header.stamp.nanosec = 1000000000"),
     # the Path codec, under cdr_to_plan and first_chosen_footstep_cdr
@@ -722,3 +720,8 @@ def test_the_errors():
     with pytest.raises(MessageError, match="out of range"):
         checked_time_ns(Time(sec=-1, nanosec=5), "t")
     assert serialized_stamp_ns(b"\x00\x00\x00\x00" + struct.pack(">iI", 3, 7)) == 3 * 10**9 + 7
+
+
+def test_a_wall_clock_stamp_is_a_valid_stamp():
+    """A robot's clock (system time, about 1.8e18 ns in 2026) is in range."""
+    assert serialized_stamp_ns(_stamp_bytes(1_797_000_000, 5)) == 1_797_000_000 * 10**9 + 5

@@ -238,11 +238,20 @@ def config_from_mapping(values: Mapping[str, Any], *, strict: bool = True) -> Ro
     return RobotConfig(**coerced)
 
 
-def load_config(path: str | Path) -> RobotConfig:
+def missing_parameters(values: Mapping[str, Any]) -> list[str]:
+    """The robot parameters a mapping does not give, in declaration order."""
+    return [spec.name for spec in PARAM_SPECS if spec.name not in values]
+
+
+def load_config(path: str | Path, *, complete: bool = True) -> RobotConfig:
     """Load a params file in ROS 2 format (``<node>: ros__parameters: {...}``) or flat YAML.
 
+    A robot's params file must give every parameter (``complete``): a missing key would
+    silently take another robot's default (HRP-4's z_c for a NAO, say).
+
     Raises:
-        ConfigError: the file is missing, is not YAML, or holds an invalid parameter.
+        ConfigError: the file is missing, unreadable, not YAML, incomplete, or holds an
+            invalid parameter.
 
     """
     import yaml
@@ -252,9 +261,16 @@ def load_config(path: str | Path) -> RobotConfig:
         document = yaml.safe_load(path.read_text())
     except FileNotFoundError:
         raise ConfigError("params_file", str(path), "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError("params_file", str(path), f"cannot be read as text: {exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigError("params_file", str(path), f"is not valid YAML: {exc}") from None
-    return config_from_mapping(ros_parameters_of(document, str(path)))
+    values = ros_parameters_of(document, str(path))
+    missing = missing_parameters(values)
+    if complete and missing:
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise ConfigError(missing[0], None, f"is missing from {path}{more}")
+    return config_from_mapping(values)
 
 
 def ros_parameters_of(document: Any, source: str = "params") -> dict[str, Any]:

@@ -265,6 +265,15 @@ class NaoBridge:
             # the first command: the first grid instant at or after the first reference
             self._next_ns = -(-reference.t_ns // self.period_ns) * self.period_ns
 
+    def hold_last(self, t_ns: int) -> JointCommand | None:
+        """The last command again at t_ns, at rest (None before the first command)."""
+        if self._last is None:
+            return None
+        self._last = JointCommand(t_ns, self._last.positions,
+                                  {k: 0.0 for k in self._last.velocities}, self._last.targets,
+                                  self._last.ik, {})
+        return self._last
+
     def _covering(self, t_ns: int) -> GaitReference | None:
         for reference in reversed(self._references):
             if reference.covers(t_ns):

@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import sys
-import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ismpc_ros.core.config import PARAM_SPECS, RobotConfig, config_from_mapping
@@ -32,16 +31,68 @@ class NodeConfigError(SystemExit):
     """Start-up failure of a node: an invalid parameter (exit code 2)."""
 
 
+#: parameters of the package's nodes beyond the robot's (a params file for ``/**`` may hold
+#: those of every node; anything else is a typo and refused)
+NODE_PARAMETERS = frozenset({
+    "use_sim_time", "wait_for_adapted_timing", "sta_enabled", "markers_every", "duration_s",
+    "resend_period_s", "real_time_factor", "min_subscribers", "command_rate_hz",
+    "com_height_offset_m", "stiffness", "stiffness_ramp_s", "urdf_path", "watchdog_periods",
+    "stall_hold_s",
+})
+#: a stalled input the cycle can do without (STA's adapted timing) is waited for at least this
+#: many periods before the cycle goes on without it: the ERROR comes after watchdog_periods
+#: (2), the change of behaviour only when the input is clearly gone, not on a slow cycle
+FALLBACK_PERIODS = 10.0
+#: the robot whose parameters are the declared defaults
+DEFAULT_ROBOT = next(spec.default for spec in PARAM_SPECS if spec.name == "robot_name")
+
+
+def _fatal(node: Node, message: str) -> NodeConfigError:
+    node.get_logger().fatal(f"invalid parameters: {message}")
+    return NodeConfigError(2)
+
+
+def parameter_overrides(node: Node) -> dict[str, Parameter]:
+    """The values given on the command line or in params files (rclpy keeps them privately)."""
+    return getattr(node, "_parameter_overrides", {})
+
+
+def _accept_integer_literals(node: Node, name: str, kind: type) -> None:
+    """Let an integer literal (``mass_kg: 5``) stand for a double parameter."""
+    overrides = parameter_overrides(node)
+    given = overrides.get(name)
+    if given is None:
+        return
+    if kind is float and given.type_ == Parameter.Type.INTEGER:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+    elif kind is list and given.type_ == Parameter.Type.INTEGER_ARRAY:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY,
+                                    [float(v) for v in given.value])
+
+
 def declare_robot_config(node: Node) -> RobotConfig:
-    """Declare every robot parameter (description, range, default) and build the config.
+    """Declare every robot parameter (read-only, with description and range) and build the config.
+
+    A params file must give every robot parameter (a missing key is an error naming it); a
+    node started without any says which robot it assumes.
 
     Raises:
         NodeConfigError: after logging which key is wrong and why.
 
     """
+    overrides = parameter_overrides(node)
+    names = [spec.name for spec in PARAM_SPECS]
+    missing = [name for name in names if name not in overrides]
+    if len(missing) == len(names):
+        node.get_logger().warn(
+            f"no robot parameters given (no --params-file): assuming robot '{DEFAULT_ROBOT}' "
+            "with the declared defaults")
+    elif missing:
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise _fatal(node, f"parameter '{missing[0]}' is missing from the params file{more}")
     values: dict[str, Any] = {}
     for spec in PARAM_SPECS:
-        descriptor = ParameterDescriptor(description=spec.description)
+        descriptor = ParameterDescriptor(description=spec.description, read_only=True)
         if spec.kind is float and spec.minimum is not None:
             descriptor.floating_point_range = [FloatingPointRange(
                 from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
@@ -51,25 +102,44 @@ def declare_robot_config(node: Node) -> RobotConfig:
         default = list(spec.default) if spec.kind is list else spec.default
         if spec.kind is float:
             default = float(default)
+        elif spec.kind is list:
+            default = [float(v) for v in default]
+        _accept_integer_literals(node, spec.name, spec.kind)
         values[spec.name] = _declare(node, spec.name, default, descriptor)
     try:
         return config_from_mapping(values)
     except ConfigError as exc:
-        node.get_logger().fatal(f"invalid parameters: {exc}")
-        raise NodeConfigError(2) from None
+        raise _fatal(node, str(exc)) from None
 
 
 def declare_float_parameter(node: Node, name: str, default: float, low: float, high: float,
                             description: str) -> float:
-    """Declare a node-specific float parameter with its description and range; its value.
+    """Declare a node-specific float parameter (read-only, ranged); its value.
 
     Raises:
         NodeConfigError: after logging which key is wrong and why.
 
     """
-    descriptor = ParameterDescriptor(description=description, floating_point_range=[
-        FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)])
+    descriptor = ParameterDescriptor(description=description, read_only=True,
+                                     floating_point_range=[FloatingPointRange(
+                                         from_value=float(low), to_value=float(high),
+                                         step=0.0)])
+    _accept_integer_literals(node, name, float)
     return float(_declare(node, name, float(default), descriptor))
+
+
+def declare_parameter(node: Node, name: str, default: bool | int | str, description: str,
+                      low: int | None = None, high: int | None = None) -> Any:
+    """Declare a node-specific bool, int or string parameter (read-only); its value.
+
+    Raises:
+        NodeConfigError: after logging which key is wrong and why.
+
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    if low is not None and high is not None:
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+    return _declare(node, name, default, descriptor)
 
 
 def _declare(node: Node, name: str, default: Any, descriptor: ParameterDescriptor) -> Any:
@@ -77,44 +147,21 @@ def _declare(node: Node, name: str, default: Any, descriptor: ParameterDescripto
     try:
         node.declare_parameter(name, default, descriptor)
     except Exception as exc:  # noqa: BLE001 - rclpy raises several types for bad values
-        node.get_logger().fatal(f"invalid parameters: parameter '{name}': {exc}")
-        raise NodeConfigError(2) from None
+        raise _fatal(node, f"parameter '{name}': {exc}") from None
     return node.get_parameter(name).value
 
 
-class CycleTimer:
-    """Wall-clock cost of each control cycle, and deadline misses against the period."""
+def check_unknown_parameters(node: Node) -> None:
+    """Refuse a parameter that no node of the package declares (a typo in a params file).
 
-    def __init__(self, period_s: float) -> None:
-        self.period_s = period_s
-        self.samples_s: list[float] = []
-        self.misses = 0
-        self._started: float | None = None
+    Raises:
+        NodeConfigError: naming the key.
 
-    def start(self) -> None:
-        """Mark the beginning of a cycle's work."""
-        self._started = time.perf_counter()
-
-    def stop(self) -> float:
-        """Mark its end; returns the cycle's cost [s]."""
-        if self._started is None:
-            return 0.0
-        elapsed = time.perf_counter() - self._started
-        self._started = None
-        self.samples_s.append(elapsed)
-        if elapsed > self.period_s:
-            self.misses += 1
-        return elapsed
-
-    def summary(self) -> dict[str, Any]:
-        """Median, p99 and max cost [ms], cycles and deadline misses."""
-        if not self.samples_s:
-            return {"cycles": 0, "deadline_misses": self.misses}
-        ms = np.asarray(self.samples_s[-5000:]) * 1e3
-        return {"cycles": len(self.samples_s), "deadline_misses": self.misses,
-                "cycle_ms_median": round(float(np.median(ms)), 4),
-                "cycle_ms_p99": round(float(np.percentile(ms, 99)), 4),
-                "cycle_ms_max": round(float(np.max(ms)), 4)}
+    """
+    known = {spec.name for spec in PARAM_SPECS} | NODE_PARAMETERS
+    for name in parameter_overrides(node):
+        if name not in known and not node.has_parameter(name):
+            raise _fatal(node, f"parameter '{name}' is not a parameter of ismpc_ros")
 
 
 class CycleInputs:
@@ -159,12 +206,21 @@ def make_executor(context=None):
 
 
 def run(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """rclpy boilerplate: init, spin one node, shut down cleanly; returns the exit code."""
-    rclpy.init(args=args if args is not None else sys.argv)
+    """rclpy boilerplate: init, spin one node, shut down cleanly; returns the exit code.
+
+    An unreadable params file or an invalid parameter is one line on stderr and exit code 2.
+    """
+    try:
+        rclpy.init(args=args if args is not None else sys.argv)
+    except Exception as exc:  # noqa: BLE001 - rcl's parse errors are RCLError (RuntimeError)
+        detail = str(exc).split(", at ")[0]
+        print(f"error: {detail}", file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
         node = node_factory()
+        check_unknown_parameters(node)
         executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "finished", False):

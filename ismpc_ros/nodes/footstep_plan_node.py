@@ -10,11 +10,19 @@ Candidates come from ``footstep_plan`` (nav_msgs/Path from another node) or, whe
 given, from ``cmd_vel`` through the core's velocity planner. The adapted timing of the previous
 cycle (``adapted_timing``) is applied first: the next landing moves and the later timestamps
 shift by the same amount.
+
+Inputs are checked at the boundary: a footstep plan is checked against the running walk (no
+stamp in the past, no landing before the current double support ends, steps within the
+kinematic limits; core.plan_checks) and refused whole with an ERROR diagnostic naming the
+footstep, the field and the value, the last valid plan being kept; a ``cmd_vel`` beyond the
+limits the kinematics allow is clamped with a WARN. A finite plan ends standing, feet together.
+When ``adapted_timing`` stalls (the STA node died), the cycle goes on without it after
+``watchdog_periods`` periods. A node restarted into a running walk does not know the walk and
+refuses to take over (the graph then stops safely).
 """
 
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
@@ -23,21 +31,24 @@ from ismpc_ros.core.candidate_generator import VelocityFootstepGenerator
 from ismpc_ros.core.errors import IsmpcError
 from ismpc_ros.core.footsteps import RIGHT, timing_adaptation
 from ismpc_ros.core.gait import GaitSchedule
+from ismpc_ros.core.plan_checks import check_plan_against_window, clamp_velocity
 from msg_adapters.cdr import restamp
-from msg_adapters.outputs import diagnostics, first_chosen_footstep_cdr
+from msg_adapters.outputs import first_chosen_footstep_cdr
 from msg_adapters.plans import path_to_candidates, plan_to_cdr
-from msg_adapters.stamps import serialized_stamp_ns
 from msg_adapters.state import twist_to_velocity
 
 from .common import (
     CYCLE_QOS,
+    FALLBACK_PERIODS,
     LATCHED_QOS,
     CycleInputs,
-    CycleTimer,
     TimedPlanDecoder,
+    declare_float_parameter,
+    declare_parameter,
     declare_robot_config,
     run,
 )
+from .health import ERROR, OK, WARN, NodeHealth
 
 
 class FootstepPlanNode(Node):
@@ -46,8 +57,12 @@ class FootstepPlanNode(Node):
     def __init__(self) -> None:
         super().__init__("footstep_plan_node")
         self.config = declare_robot_config(self)
-        self.declare_parameter("wait_for_adapted_timing", True)
-        self.wait_adapted = bool(self.get_parameter("wait_for_adapted_timing").value)
+        self.wait_adapted = bool(declare_parameter(
+            self, "wait_for_adapted_timing", True,
+            "wait for STA's adapted timing of t_{k-1} before cycle k (false without STA)"))
+        watchdog_periods = declare_float_parameter(
+            self, "watchdog_periods", 2.0, 1.0, 1000.0,
+            "control periods without an input before it counts as stalled (ERROR)")
         self.delta_ns = round(self.config.sampling_time_s * 1e9)
         self.velocity = VelocityFootstepGenerator(self.config)
         self.schedule = GaitSchedule.standing_start(self.config, self.velocity,
@@ -59,27 +74,54 @@ class FootstepPlanNode(Node):
         # cycle 0 needs com_state(0); cycle k > 0 footsteps(k-1) and adapted(k-1)
         self.inputs = CycleInputs(("footsteps", "adapted"))
         self.last_state_ns: int | None = None
-        self.timer = CycleTimer(self.config.sampling_time_s)
+        self.refused_join = False
+        self.health = NodeHealth(self, self.config.sampling_time_s)
+        self.timer = self.health.timer
         self.pub_plan = self.create_publisher(Path, "candidate_timing", CYCLE_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Odometry, "com_state", self.on_state, CYCLE_QOS, raw=True)
-        self.create_subscription(Path, "footsteps", self.on_footsteps, CYCLE_QOS, raw=True)
-        self.create_subscription(Path, "adapted_timing", self.on_adapted, CYCLE_QOS, raw=True)
+        guard = self.health.guard
+        self.create_subscription(Odometry, "com_state", guard(self.on_state), CYCLE_QOS,
+                                 raw=True)
+        self.create_subscription(Path, "footsteps", guard(self.on_footsteps), CYCLE_QOS,
+                                 raw=True)
+        self.create_subscription(Path, "adapted_timing", guard(self.on_adapted), CYCLE_QOS,
+                                 raw=True)
         self.decoder = TimedPlanDecoder()
-        self.create_subscription(Path, "footstep_plan", self.on_footstep_plan, LATCHED_QOS)
-        self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, 10)
+        self.create_subscription(Path, "footstep_plan", guard(self.on_footstep_plan),
+                                 LATCHED_QOS)
+        self.create_subscription(Twist, "cmd_vel", guard(self.on_cmd_vel), 10)
         self.plan_errors = 0
+        self.clamped_commands = 0
+        watched = ("footsteps", "adapted_timing") if self.wait_adapted else ("footsteps",)
+        #: a stalled adapted timing is waited for this long before cycles go on without it [s]
+        self.fallback_s = max(watchdog_periods, FALLBACK_PERIODS) * self.config.sampling_time_s
+        self.health.watch(watched, watchdog_periods, on_tick=self.process)
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """Serialize a window once and read the statistics, so the first real cycle is warm."""
+        schedule = GaitSchedule.standing_start(self.config, VelocityFootstepGenerator(
+            self.config), first_support_side=RIGHT)
+        restamp(plan_to_cdr(schedule.window(0.0), 0), 0)
+        self.timer.summary()
+
+    def now_s(self) -> float:
+        """The walk's time: the last cycle's t_k [s] (0 before the first)."""
+        return 0.0 if self.last_cycle_ns is None else self.last_cycle_ns * 1e-9
 
     # --- plan inputs ----------------------------------------------------------------------------
     def on_footstep_plan(self, msg: Path) -> None:
         """An external plan replaces the candidates (the current swing target is kept)."""
+        t = self.now_s()
         try:
             footsteps = path_to_candidates(msg, self.config.double_support_ratio,
                                            self.config.step_duration_s)
+            window = self.schedule.window(t)
+            check_plan_against_window(self.config, self.schedule, t, footsteps,
+                                      window.is_double_support(t))
             self.schedule.set_candidates(footsteps, keep_next=True)
         except IsmpcError as exc:
             self.plan_errors += 1
-            self.get_logger().error(f"rejected footstep_plan: {exc}")
+            self.health.reject(t, "footstep_plan", exc)
             return
         self.external_plan = True
         self.schedule.generator = None  # the plan is followed as given, not extended
@@ -89,17 +131,28 @@ class FootstepPlanNode(Node):
         """A new velocity: candidates after the current swing target are regenerated."""
         if self.external_plan:
             return
+        t = self.now_s()
         try:
-            self.velocity.velocity_mps = twist_to_velocity(msg)
+            velocity, clamped = clamp_velocity(self.config, twist_to_velocity(msg))
         except IsmpcError as exc:
-            self.get_logger().error(f"ignored cmd_vel: {exc}")
+            self.health.reject(t, "cmd_vel", exc)
             return
+        if clamped:
+            self.clamped_commands += 1
+            asked = (msg.linear.x, msg.linear.y)
+            self.get_logger().warn(f"cmd_vel {asked} m/s beyond the kinematic limits: "
+                                   f"clamped to ({velocity[0]:.4f}, {velocity[1]:.4f}) m/s")
+            self.health.publish(t, WARN, "cmd_vel clamped", {
+                "cmd_vel_requested_mps": list(asked), "cmd_vel_clamped_mps": list(velocity)})
+        self.velocity.velocity_mps = velocity
         self.schedule.regenerate_after_next()
 
     # --- cycle ----------------------------------------------------------------------------------
     def on_state(self, msg: bytes) -> None:
         """com_state of t_k: starts cycle 0; a state received twice asks for our answer again."""
-        stamp = serialized_stamp_ns(msg)
+        stamp = self.health.stamp_ns("com_state", msg)
+        if stamp is None:
+            return
         resent = stamp == self.last_state_ns
         self.last_state_ns = stamp
         if resent and stamp == self.last_cycle_ns and self.last_output is not None:
@@ -109,21 +162,35 @@ class FootstepPlanNode(Node):
             self.inputs.offer("footsteps", 0, None)
             self.inputs.offer("adapted", 0, None)
             self.process()
+        elif self.last_cycle_ns is None and not self.refused_join:
+            self.refused_join = True
+            self.health.error(stamp * 1e-9, f"started into a running walk (state at "
+                              f"{stamp * 1e-9:.3f} s): the walk's footsteps are unknown, "
+                              "refusing to take over; restart the whole graph",
+                              {"fault": "joined_running_walk"})
 
     def on_footsteps(self, msg: bytes) -> None:
         """IS-MPC's choice of cycle k-1, needed to land at cycle k (serialized)."""
-        self.inputs.offer("footsteps", serialized_stamp_ns(msg) + self.delta_ns, msg)
+        self.health.arrived("footsteps")
+        stamp = self.health.stamp_ns("footsteps", msg)
+        if stamp is not None:
+            self.inputs.offer("footsteps", stamp + self.delta_ns, msg)
         self.process()
 
     def on_adapted(self, msg: bytes) -> None:
         """STA's timing of cycle k-1, applied before cycle k (serialized)."""
-        self.inputs.offer("adapted", TimedPlanDecoder.stamp_ns(msg) + self.delta_ns, msg)
+        self.health.arrived("adapted_timing")
+        stamp = self.health.stamp_ns("adapted_timing", msg)
+        if stamp is not None:
+            self.inputs.offer("adapted", stamp + self.delta_ns, msg)
         self.process()
 
     def process(self) -> None:
         """Run every cycle whose inputs have all arrived."""
-        # without STA in the graph there is no adapted timing to wait for
-        if not self.wait_adapted:
+        # without STA in the graph, or with a stalled one, there is no adapted timing to wait for
+        watchdog = self.health.watchdog
+        if not self.wait_adapted or (watchdog is not None
+                                     and watchdog.absent_for("adapted_timing", self.fallback_s)):
             self.inputs.fill_missing("adapted", None)
         for stamp, got in self.inputs.complete():
             expected = 0 if self.last_cycle_ns is None else self.last_cycle_ns + self.delta_ns
@@ -136,6 +203,7 @@ class FootstepPlanNode(Node):
         """Apply last cycle's adaptation, land if due, publish the window of t_k."""
         self.timer.start()
         t = stamp_ns * 1e-9
+        self.health.watchdog.arm()
         adapted = got.get("adapted")
         if adapted is not None:
             try:
@@ -151,7 +219,7 @@ class FootstepPlanNode(Node):
                         current.next_landing_time_s if landing is None else landing,
                         current.is_double_support(previous_t), following)
             except IsmpcError as exc:
-                self.get_logger().error(f"cycle {t:.3f} s: ignored adapted_timing ({exc})")
+                self.health.reject(t, "adapted_timing", exc)
         footsteps = got.get("footsteps")
         if self.schedule.landing_due(t):
             target = None
@@ -159,27 +227,36 @@ class FootstepPlanNode(Node):
                 try:
                     target = first_chosen_footstep_cdr(footsteps)
                 except IsmpcError as exc:
-                    self.get_logger().error(f"cycle {t:.3f} s: unusable footsteps ({exc})")
+                    self.health.reject(t, "footsteps", exc)
             if target is None:
                 upcoming = self.schedule.upcoming[0]
                 target = (upcoming.x_m, upcoming.y_m)
             self.schedule.land(*target)
         plan = self.schedule.window(t)
         if plan is not self._plan_converted or self.last_output is None:
-            self.last_output = plan_to_cdr(plan, stamp_ns)  # a new window: serialize it once
-            self._plan_converted = plan
+            try:
+                self.last_output = plan_to_cdr(plan.validate(), stamp_ns)  # serialized once
+                self._plan_converted = plan
+            except IsmpcError as exc:  # hold the last valid window rather than send garbage
+                self.health.error(t, f"cycle {t:.3f} s: window refused ({exc}); last held",
+                                  {"fault": "window_refused"}, key="window")
+                if self.last_output is None:
+                    raise
+                self.last_output = restamp(self.last_output, stamp_ns)
         else:
             self.last_output = restamp(self.last_output, stamp_ns)
         self.pub_plan.publish(self.last_output)
         self.last_cycle_ns = stamp_ns
-        self.timer.stop()
+        self.health.end_cycle(t)
         if (stamp_ns // self.delta_ns) % 20 == 0:
-            values = dict(self.timer.summary())
-            values.update({"source": "footstep_plan" if self.external_plan else "cmd_vel",
-                           "velocity_mps": list(self.velocity.velocity_mps),
-                           "candidates": plan.num_candidates,
-                           "rejected_plans": self.plan_errors})
-            self.pub_diag.publish(diagnostics("footstep_plan_node", t, True, "ok", values))
+            stalled = self.health.watchdog.stalled
+            self.health.publish(
+                t, ERROR if stalled else OK,
+                f"stalled: {', '.join(sorted(stalled))}" if stalled else "ok", {
+                    "source": "footstep_plan" if self.external_plan else "cmd_vel",
+                    "velocity_mps": list(self.velocity.velocity_mps),
+                    "candidates": plan.num_candidates, "rejected_plans": self.plan_errors,
+                    "clamped_commands": self.clamped_commands})
 
 
 def main(args: list[str] | None = None) -> int:

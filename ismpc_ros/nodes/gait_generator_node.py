@@ -6,12 +6,20 @@ plan says a footstep has landed, runs IS-MPC, moves the swing foot, and publishe
 chosen ``footsteps`` (nav_msgs/Path), the planned ZMP over the horizon (``planned_zmp``), RViz
 ``markers`` and ``/diagnostics``. The ZMP is the controller's own state (integrated from its
 commands); the CoM is measured.
+
+Degrading instead of stalling: a state that is malformed or out of range is rejected (ERROR) and
+the model's prediction from the previous cycle stands in for it; an adapted timing that stops
+coming (the STA node died) is replaced by the candidate timing of the same cycle after
+``watchdog_periods`` periods, until it is back; an infeasible IS-MPC or an output that fails its
+checks publishes the last valid reference held (ZMP still) and the last footsteps, so the chain
+goes on and nothing non-finite leaves the node. A node started into a running walk (a restart)
+cannot know where the swing foot is: it refuses to take over and says so (the graph stops
+safely: the plant and the bridge notice the missing references).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
@@ -23,28 +31,32 @@ from ismpc_ros.core.footsteps import LEFT, RIGHT
 from ismpc_ros.core.gait import GaitSchedule
 from ismpc_ros.core.gait_generator import GaitGenerator
 from ismpc_ros.core.lip import LipModel, divergent_component
+from ismpc_ros.core.output_checks import check_reference
+from ismpc_ros.core.plan_checks import check_com_state
 from ismpc_ros.core.simulation import initial_state, standing_feet
-from msg_adapters.cdr import encode_path
+from msg_adapters.cdr import encode_path, restamp
 from msg_adapters.outputs import (
     chosen_footsteps_to_cdr,
     chosen_footsteps_to_path,
-    diagnostics,
     gait_markers,
     polygon_to_region,
 )
 from msg_adapters.plans import WORLD_FRAME
-from msg_adapters.references import ReferenceSample, reference_to_cdr
-from msg_adapters.stamps import seconds_to_ns, serialized_stamp_ns
+from msg_adapters.references import JOINTS, ReferenceSample, reference_to_cdr
+from msg_adapters.stamps import seconds_to_ns
 from msg_adapters.state import cdr_to_com_state
 
 from .common import (
     CYCLE_QOS,
+    FALLBACK_PERIODS,
     CycleInputs,
-    CycleTimer,
     TimedPlanDecoder,
+    declare_float_parameter,
+    declare_parameter,
     declare_robot_config,
     run,
 )
+from .health import ERROR, OK, NodeHealth
 
 
 class GaitGeneratorNode(Node):
@@ -53,121 +65,226 @@ class GaitGeneratorNode(Node):
     def __init__(self) -> None:
         super().__init__("gait_generator_node")
         self.config = declare_robot_config(self)
-        self.declare_parameter("markers_every", 10)  # cycles between RViz updates
-        self.markers_every = max(1, int(self.get_parameter("markers_every").value))
+        self.markers_every = int(declare_parameter(
+            self, "markers_every", 10, "control cycles between RViz updates", 1, 100000))
+        watchdog_periods = declare_float_parameter(
+            self, "watchdog_periods", 2.0, 1.0, 1000.0,
+            "control periods without an input before it counts as stalled (ERROR)")
         start = GaitSchedule.standing_start(self.config, first_support_side=RIGHT)
         self.gait = GaitGenerator(self.config, standing_feet(start), RIGHT)
         self.lip = LipModel(self.config.eta, self.config.mass_kg)
         # the controller's ZMP, integrated from its commands; it starts where the plant's does
-        self.zmp = initial_state(self.config)[:, 2].copy()
+        initial = initial_state(self.config)
+        self.zmp = initial[:, 2].copy()
+        #: the model's prediction of the next state, (2, 3): what stands in for a bad state
+        self.predicted = initial.copy()
         self.delta_ns = seconds_to_ns(self.config.sampling_time_s)
         self.inputs = CycleInputs(("plan", "state"))
-        self.timer = CycleTimer(self.config.sampling_time_s)
+        self.candidates: dict[int, bytes] = {}  # candidate timing by stamp, for a dead STA
+        self.health = NodeHealth(self, self.config.sampling_time_s)
+        self.timer = self.health.timer
         self.last_cycle_ns: int | None = None
         self.last_outputs: tuple = ()
+        self.last_valid: ReferenceSample | None = None
         self.region: tuple[float, float, float, float] | None = None
         self.failures = 0
+        self.held = 0
+        self.predicted_states = 0
+        self.refused_join = False
         self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, "reference",
                                                    CYCLE_QOS)
         self.pub_footsteps = self.create_publisher(Path, "footsteps", CYCLE_QOS)
         self.pub_zmp_plan = self.create_publisher(Path, "planned_zmp", 10)
         self.pub_markers = self.create_publisher(MarkerArray, "markers", 10)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Path, "adapted_timing", self.on_plan, CYCLE_QOS, raw=True)
+        guard = self.health.guard
+        self.create_subscription(Path, "adapted_timing", guard(self.on_plan), CYCLE_QOS,
+                                 raw=True)
         # the candidates of t_k come ahead of the state: decoding them and building IS-MPC's
         # per-plan cache then takes that work off the cycle whenever STA keeps the timing
-        self.create_subscription(Path, "candidate_timing", self.on_candidates, CYCLE_QOS,
-                                 raw=True)
+        self.create_subscription(Path, "candidate_timing", guard(self.on_candidates),
+                                 CYCLE_QOS, raw=True)
         self.decoder = TimedPlanDecoder()
-        self.create_subscription(Odometry, "com_state", self.on_state, CYCLE_QOS, raw=True)
-        self.create_subscription(PolygonStamped, "feasibility_region", self.on_region,
+        self.create_subscription(Odometry, "com_state", guard(self.on_state), CYCLE_QOS,
+                                 raw=True)
+        self.create_subscription(PolygonStamped, "feasibility_region", guard(self.on_region),
                                  CYCLE_QOS)
+        #: a stalled adapted timing is waited for this long before the candidates stand in [s]
+        self.fallback_s = max(watchdog_periods, FALLBACK_PERIODS) * self.config.sampling_time_s
+        self.health.watch(("adapted_timing", "com_state"), watchdog_periods,
+                          on_tick=self.process)
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """One throwaway cycle, so that the first real one meets its deadline.
+
+        It imports and compiles what the first cycle would (the QP workspace, the swing, the
+        serializers, numpy's statistics) on a generator of its own, which is then dropped.
+        """
+        start = GaitSchedule.standing_start(self.config, first_support_side=RIGHT)
+        gait = GaitGenerator(self.config, standing_feet(start), RIGHT)
+        plan = start.window(0.0)
+        solution = gait.solve(0.0, plan, self.predicted)
+        if solution.found:
+            gait.advance_swing(0.0, plan, solution)
+        sample = self._hold_sample(0)
+        check_reference(self.config, JOINTS, sample.positions_now, sample.velocities_now,
+                        self.gait.feet[self.gait.support_side])
+        restamp(reference_to_cdr(sample), 0)
+        chosen_footsteps_to_cdr(plan, np.zeros((0, 2)), 0)
+        self.timer.start()
+        self.timer.stop()
+        self.timer.summary()
+        self.timer.samples_s.clear()
+        self.timer.cpu_samples_s.clear()
+        self.timer.misses = self.timer.wall_misses = 0
 
     def on_plan(self, msg: bytes) -> None:
         """Timing of cycle t_k (serialized: decoded only when it changed)."""
-        stamp = TimedPlanDecoder.stamp_ns(msg)
+        self.health.arrived("adapted_timing")
+        stamp = self.health.stamp_ns("adapted_timing", msg)
+        if stamp is None:
+            return
         if stamp == self.last_cycle_ns and self.last_outputs:
-            for pub, out in zip((self.pub_reference, self.pub_footsteps), self.last_outputs):
-                if out is not None:
-                    pub.publish(out)  # resent upstream: ours was lost
+            self.resend()  # resent upstream: ours was lost
             return
         self.inputs.offer("plan", stamp, msg)
         self.process()
 
+    def resend(self) -> None:
+        """Publish the outputs of the last cycle again."""
+        for pub, out in zip((self.pub_reference, self.pub_footsteps), self.last_outputs):
+            if out is not None:
+                pub.publish(out)
+
     def on_candidates(self, msg: bytes) -> None:
         """Prepare for the timing of t_k before it comes: decode it, build the plan cache."""
-        if self.last_cycle_ns is not None and TimedPlanDecoder.stamp_ns(msg) <= self.last_cycle_ns:
+        stamp = self.health.stamp_ns("candidate_timing", msg)
+        if stamp is None or self.last_cycle_ns is not None and stamp <= self.last_cycle_ns:
             return
+        self.candidates[stamp] = msg
+        while len(self.candidates) > 8:
+            del self.candidates[min(self.candidates)]
         try:
             self.gait.prepare(self.decoder.decode(msg))
         except IsmpcError:
             pass  # the adapted timing of this cycle is what counts, and is checked then
+        self.process()
 
     def on_state(self, msg: bytes) -> None:
         """Measured CoM state of cycle t_k."""
-        self.inputs.offer("state", serialized_stamp_ns(msg), msg)
+        self.health.arrived("com_state")
+        stamp = self.health.stamp_ns("com_state", msg)
+        if stamp is None:
+            return
+        if self.last_cycle_ns is None and stamp != 0:
+            if not self.refused_join:
+                self.refused_join = True
+                self.health.error(stamp * 1e-9, f"started into a running walk (state at "
+                                  f"{stamp * 1e-9:.3f} s): the swing foot is unknown, refusing "
+                                  "to take over; restart the whole graph",
+                                  {"fault": "joined_running_walk"})
+            return
+        if stamp == self.last_cycle_ns and self.last_outputs:
+            self.resend()  # the plant resent its state: our reference was lost
+            return
+        self.inputs.offer("state", stamp, msg)
         self.process()
 
     def on_region(self, msg: PolygonStamped) -> None:
         """F_est of the STA node, for the markers."""
-        self.region = polygon_to_region(msg)
+        try:
+            self.region = polygon_to_region(msg)
+        except IsmpcError as exc:
+            self.health.reject(self.health.now_s(), "feasibility_region", exc)
 
     def process(self) -> None:
         """Run every complete cycle newer than the last one."""
+        watchdog = self.health.watchdog
+        if watchdog is not None and watchdog.absent_for("adapted_timing", self.fallback_s):
+            for stamp, raw in list(self.candidates.items()):
+                self.inputs.fill_missing("plan", raw, stamp_ns=stamp)
         for stamp, got in self.inputs.complete():
             if self.last_cycle_ns is None or stamp > self.last_cycle_ns:
                 self.cycle(stamp, got)
         if self.last_cycle_ns is not None:
             self.inputs.drop_before(self.last_cycle_ns)
+            for stamp in [s for s in self.candidates if s <= self.last_cycle_ns]:
+                del self.candidates[stamp]
+
+    def measured_state(self, t: float, msg: bytes, plan) -> np.ndarray:
+        """The LIP state (2, 3) of t_k: measured, or predicted when the message is unusable."""
+        try:
+            _, com, com_velocity = cdr_to_com_state(msg)
+            support = plan.positions_in_world[1] if plan is not None else self.zmp
+            check_com_state(self.config, com, com_velocity, support)
+        except IsmpcError as exc:
+            self.health.reject(t, "com_state", exc)
+            self.predicted_states += 1
+            return np.column_stack([self.predicted[:, 0], self.predicted[:, 1], self.zmp])
+        return np.array([[com[0], com_velocity[0], self.zmp[0]],
+                         [com[1], com_velocity[1], self.zmp[1]]])
 
     def cycle(self, stamp_ns: int, got: dict) -> None:
-        """IS-MPC at t_k; on failure the ZMP is held and the failure reported."""
+        """IS-MPC at t_k; on failure the last valid reference is held and the failure reported."""
         self.timer.start()
         cfg = self.config
         t = stamp_ns * 1e-9
         self.last_cycle_ns = stamp_ns
+        self.health.watchdog.arm()
         try:
             plan = self.decoder.decode(got["plan"])
-            _, com, com_velocity = cdr_to_com_state(got["state"])
         except IsmpcError as exc:
-            self.get_logger().error(f"cycle {t:.3f} s: unusable input ({exc}); ZMP held")
-            self.publish_hold(stamp_ns, None, None)
+            self.health.reject(t, "adapted_timing", exc)
+            self.publish_hold(stamp_ns, None, f"unusable adapted_timing ({exc})")
             return
+        state = self.measured_state(t, got["state"], plan)
         if int(plan.sides[1]) != self.gait.support_side:
             self.gait.land()  # the footstep of the previous cycle's target has landed
-        state = np.array([[com[0], com_velocity[0], self.zmp[0]],
-                          [com[1], com_velocity[1], self.zmp[1]]])
-        solution = self.gait.solve(t, plan, state)
+        try:
+            solution = self.gait.solve(t, plan, state)
+        except IsmpcError as exc:
+            self.publish_hold(stamp_ns, plan, f"IS-MPC could not be set up ({exc})")
+            return
         if not solution.found:
             self.failures += 1
-            self.get_logger().error(f"cycle {t:.3f} s: IS-MPC failed ({solution.status}); "
-                                    "ZMP held")
-            self.publish_hold(stamp_ns, state, plan)
+            self.publish_hold(stamp_ns, plan, f"IS-MPC infeasible ({solution.status})",
+                              fault="ismpc_infeasible")
             return
         feet_now = {side: self.gait.feet[side].copy() for side in (LEFT, RIGHT)}
         self.gait.advance_swing(t, plan, solution)
         velocity = solution.zmp_velocity_mps
-        zmp_next = self.zmp + cfg.sampling_time_s * velocity
         next_state = self.lip.step(state, velocity, cfg.sampling_time_s)
         sample = self._sample(stamp_ns, state, next_state, velocity, feet_now)
+        try:
+            support = plan.positions_in_world[1]
+            check_reference(cfg, JOINTS, sample.positions_now, sample.velocities_now, support)
+            check_reference(cfg, JOINTS, sample.positions_next, sample.velocities_next, support)
+        except IsmpcError as exc:
+            self.publish_hold(stamp_ns, plan, f"output refused ({exc})")
+            return
         reference = reference_to_cdr(sample)
         self.pub_reference.publish(reference)
         chosen = solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)]
         footsteps = chosen_footsteps_to_cdr(plan, chosen, stamp_ns)
         self.pub_footsteps.publish(footsteps)
         self.last_outputs = (reference, footsteps)
-        self.zmp = zmp_next
-        self.timer.stop()
+        self.last_valid = sample
+        self.zmp = self.zmp + cfg.sampling_time_s * velocity
+        self.predicted = next_state
+        self.health.end_cycle(t)
         k = stamp_ns // self.delta_ns
         if k % self.markers_every == 0:
             self.publish_visuals(stamp_ns, state, solution,
                                  chosen_footsteps_to_path(plan, chosen, t))
         if k % 20 == 0:
-            values = dict(self.timer.summary())
-            values.update({"qp_status": solution.status, "qp_failures": self.failures,
-                           "qp_solve_us": round(solution.solve_time_s * 1e6, 1),
-                           "footsteps_in_horizon": solution.num_footsteps_in_horizon})
-            self.pub_diag.publish(diagnostics("gait_generator_node", t, True, "ok", values))
+            stalled = self.health.watchdog.stalled
+            self.health.publish(t, ERROR if stalled else OK,
+                                f"stalled: {', '.join(sorted(stalled))}" if stalled else "ok", {
+                                    "qp_status": solution.status, "qp_failures": self.failures,
+                                    "qp_solve_us": round(solution.solve_time_s * 1e6, 1),
+                                    "footsteps_in_horizon": solution.num_footsteps_in_horizon,
+                                    "held_references": self.held,
+                                    "predicted_states": self.predicted_states})
 
     def _sample(self, stamp_ns, state, next_state, velocity, feet_now) -> ReferenceSample:
         z = self.config.com_height_m
@@ -186,29 +303,45 @@ class GaitGeneratorNode(Node):
                            [velocity[0], velocity[1], 0.0], vel_feet[LEFT], vel_feet[RIGHT]])
         return ReferenceSample(stamp_ns, self.config.sampling_time_s, now, v_now, nxt, v_next)
 
-    def publish_hold(self, stamp_ns: int, state, plan) -> None:
-        """Degrade gracefully: keep the ZMP where it is for this cycle."""
-        z = self.config.com_height_m
-        com = state[:, 0] if state is not None else self.zmp
-        com_velocity = state[:, 1] if state is not None else np.zeros(2)
-        feet = [self.gait.feet[LEFT], self.gait.feet[RIGHT]]
-        now = np.array([[com[0], com[1], z], [self.zmp[0], self.zmp[1], 0.0], *feet])
-        vel = np.array([[com_velocity[0], com_velocity[1], 0.0], [0.0, 0.0, 0.0],
-                        [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-        sample = ReferenceSample(stamp_ns, self.config.sampling_time_s, now, vel, now.copy(),
-                                 vel.copy())
+    def _hold_sample(self, stamp_ns: int) -> ReferenceSample:
+        """The last valid reference's t_{k+1} positions, at rest, stamped stamp_ns."""
+        if self.last_valid is not None:
+            positions = self.last_valid.positions_next.copy()
+        else:  # before the first valid cycle: the standing posture
+            z = self.config.com_height_m
+            positions = np.array([[self.predicted[0, 0], self.predicted[1, 0], z],
+                                  [self.zmp[0], self.zmp[1], 0.0],
+                                  self.gait.feet[LEFT], self.gait.feet[RIGHT]])
+        rest = np.zeros_like(positions)
+        return ReferenceSample(stamp_ns, self.config.sampling_time_s, positions, rest,
+                               positions.copy(), rest.copy())
+
+    def publish_hold(self, stamp_ns: int, plan, reason: str, fault: str = "held") -> None:
+        """Degrade gracefully: hold the last valid reference (ZMP still) and say so (ERROR).
+
+        The footsteps go out too (IS-MPC's previous choice, or none), so that the footstep
+        plan node's next cycle is not left waiting.
+        """
+        t = stamp_ns * 1e-9
+        self.held += 1
+        sample = self._hold_sample(stamp_ns)
+        self.predicted = np.column_stack([sample.positions_now[0, :2], np.zeros(2),
+                                          sample.positions_now[1, :2]])
         reference = reference_to_cdr(sample)
-        footsteps = (chosen_footsteps_to_cdr(plan, np.zeros((0, 2)), stamp_ns)
-                     if plan is not None else None)
+        if plan is not None:
+            footsteps = chosen_footsteps_to_cdr(plan, np.zeros((0, 2)), stamp_ns)
+        elif len(self.last_outputs) == 2 and self.last_outputs[1] is not None:
+            footsteps = restamp(self.last_outputs[1], stamp_ns)
+        else:
+            footsteps = None
         self.last_outputs = (reference, footsteps)
         self.pub_reference.publish(reference)
         if footsteps is not None:
             self.pub_footsteps.publish(footsteps)
-        self.timer.stop()
-        values = dict(self.timer.summary())
-        values["qp_failures"] = self.failures
-        self.pub_diag.publish(diagnostics("gait_generator_node", stamp_ns * 1e-9, False,
-                                          "IS-MPC infeasible: ZMP held", values))
+        self.health.end_cycle(t)
+        self.health.error(t, f"cycle {t:.3f} s: {reason}; reference held",
+                          {"fault": fault, "qp_failures": self.failures,
+                           "held_references": self.held}, key=f"hold:{fault}")
 
     def publish_visuals(self, t_ns: int, state, solution, footsteps: Path) -> None:
         """Planned ZMP over the horizon and the RViz markers."""

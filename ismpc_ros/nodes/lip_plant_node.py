@@ -10,6 +10,11 @@ from its stamp on, so a push can be scheduled ahead of time.
 of t_k goes out at wall time k delta (from the first one), the next state waiting for its slot
 when the reference came early, and going out at once (a deadline miss) when it came late; 0
 runs lock-step as fast as the controller answers.
+
+When the reference stops coming (a controller node died), the plant says so within
+``watchdog_periods`` periods (ERROR) and offers its state again every ``resend_period_s``, so
+that a lost message is answered; sim time stands still meanwhile. A fall is an ERROR; the LIP
+is no longer integrated once the CoM is ten fall thresholds away, so its state stays finite.
 """
 
 from __future__ import annotations
@@ -17,7 +22,6 @@ from __future__ import annotations
 import bisect
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as Clock_
@@ -29,7 +33,6 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ismpc_ros.core.errors import IsmpcError
 from ismpc_ros.core.lip import LipModel
 from ismpc_ros.core.simulation import divergence, initial_state
-from msg_adapters.outputs import diagnostics
 from msg_adapters.references import cdr_to_reference
 from msg_adapters.stamps import ns_to_time, seconds_to_ns, serialized_stamp_ns
 from msg_adapters.state import com_state_to_cdr, wrench_to_force
@@ -37,11 +40,15 @@ from msg_adapters.state import com_state_to_cdr, wrench_to_force
 from .common import (
     CYCLE_QOS,
     LATCHED_QOS,
-    CycleTimer,
     declare_float_parameter,
+    declare_parameter,
     declare_robot_config,
     run,
 )
+from .health import ERROR, OK, CycleTimer, NodeHealth
+
+#: a push beyond this many times the robot's weight is refused as garbage
+MAX_PUSH_WEIGHTS = 100.0
 
 
 class LipPlantNode(Node):
@@ -50,16 +57,23 @@ class LipPlantNode(Node):
     def __init__(self) -> None:
         super().__init__("lip_plant_node")
         self.config = declare_robot_config(self)
-        self.declare_parameter("duration_s", 0.0)  # 0: run until stopped
-        self.declare_parameter("resend_period_s", 0.2)
+        duration_s = declare_float_parameter(self, "duration_s", 0.0, 0.0, 1e6,
+                                             "simulated time to run [s] (0: until stopped)")
+        resend_period_s = declare_float_parameter(
+            self, "resend_period_s", 0.2, 0.001, 10.0,
+            "wall time between offers of the state while the controller does not answer [s]")
         self.real_time_factor = declare_float_parameter(
             self, "real_time_factor", 1.0, 0.0, 100.0,
             "wall-clock pacing of the cycles (1: real time, 0: as fast as the controller "
             "answers)")
         # start only when this many subscribers listen to com_state (the graph is connected)
-        self.declare_parameter("min_subscribers", 0)
-        self.min_subscribers = int(self.get_parameter("min_subscribers").value)
-        self.duration_ns = seconds_to_ns(float(self.get_parameter("duration_s").value))
+        self.min_subscribers = int(declare_parameter(
+            self, "min_subscribers", 0, "subscribers of com_state to wait for before t = 0",
+            0, 100))
+        watchdog_periods = declare_float_parameter(
+            self, "watchdog_periods", 2.0, 1.0, 1000.0,
+            "control periods without a reference before it counts as stalled (ERROR)")
+        self.duration_ns = seconds_to_ns(duration_s)
         self.delta_ns = seconds_to_ns(self.config.sampling_time_s)
         self.lip = LipModel(self.config.eta, self.config.mass_kg)
         # at rest where the controller's walk starts (off the midpoint only for tiny feet)
@@ -69,20 +83,24 @@ class LipPlantNode(Node):
         self.fell: str | None = None
         self._wrench_times: list[int] = []
         self._wrench_forces: list[np.ndarray] = []
-        self.timer = CycleTimer(self.config.sampling_time_s)
+        self.health = NodeHealth(self, self.config.sampling_time_s)
+        self.timer = self.health.timer
+        self.frozen = False
         #: wall time from publishing the state of t_k to receiving the reference of t_k: the
         #: controller's end-to-end latency across processes (a miss: longer than delta)
         self.round_trip = CycleTimer(self.config.sampling_time_s)
         self.pub_clock = self.create_publisher(Clock, "/clock", CYCLE_QOS)
         self.pub_state = self.create_publisher(Odometry, "com_state", CYCLE_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(MultiDOFJointTrajectory, "reference", self.on_reference,
+        guard = self.health.guard
+        self.create_subscription(MultiDOFJointTrajectory, "reference", guard(self.on_reference),
                                  CYCLE_QOS, raw=True)
-        self.create_subscription(WrenchStamped, "external_wrench", self.on_wrench, LATCHED_QOS)
+        self.create_subscription(WrenchStamped, "external_wrench", guard(self.on_wrench),
+                                 LATCHED_QOS)
         self.started = False
         # a wall-clock timer: sim time stands still until the first cycle is answered
-        self.create_timer(float(self.get_parameter("resend_period_s").value), self.on_resend,
+        self.create_timer(resend_period_s, guard(self.on_resend),
                           clock=Clock_(clock_type=ClockType.STEADY_TIME))
+        self.health.watch(("reference",), watchdog_periods)
         #: paced mode: the next state is integrated and waits for its wall-clock slot
         self._state_pending = False
         self._slot_missed = False
@@ -95,8 +113,12 @@ class LipPlantNode(Node):
         """Schedule a force change at the message's stamp."""
         try:
             start_ns, force = wrench_to_force(msg)
+            limit = MAX_PUSH_WEIGHTS * self.config.mass_kg * self.config.gravity_mps2
+            if not float(np.hypot(*force)) <= limit:
+                raise IsmpcError(f"force {force.tolist()} N exceeds {limit:.0f} N "
+                                 f"({MAX_PUSH_WEIGHTS:g} times the robot's weight)")
         except IsmpcError as exc:
-            self.get_logger().error(f"ignored external_wrench: {exc}")
+            self.health.reject(self.t_ns * 1e-9, "external_wrench", exc)
             return
         i = bisect.bisect_right(self._wrench_times, start_ns)
         self._wrench_times.insert(i, start_ns)
@@ -108,20 +130,26 @@ class LipPlantNode(Node):
         return self._wrench_forces[i] if i >= 0 else np.zeros(2)
 
     def on_resend(self) -> None:
-        """Until the controller answers the first cycle, keep offering it (discovery)."""
-        if not self.started and not self.finished:
+        """Offer the state again until it is answered (discovery at start, a lost message)."""
+        if self.finished:
+            return
+        if not self.started:
             if self.pub_state.get_subscription_count() >= self.min_subscribers:
                 self.publish_state()
+        elif "reference" in self.health.watchdog.stalled and not self._state_pending:
+            self.publish_state(resend=True)
 
     def on_reference(self, msg: bytes) -> None:
         """Integrate [t_k, t_{k+1}) under the reference of cycle t_k (serialized)."""
         try:
             stamp = serialized_stamp_ns(msg)
-        except IsmpcError:
-            self.get_logger().error("ignored a reference shorter than its header")
+        except IsmpcError as exc:
+            self.health.reject(self.t_ns * 1e-9, "reference", exc)
             return
+        self.health.arrived("reference")
         if stamp != self.t_ns or self.finished:
             return  # a duplicate or a stale cycle
+        self.health.watchdog.arm()
         if self.started or stamp == 0:
             self.round_trip.stop()
         self.started = True
@@ -129,18 +157,18 @@ class LipPlantNode(Node):
         try:
             sample = cdr_to_reference(msg)
         except IsmpcError as exc:
-            self.get_logger().error(f"cycle {stamp * 1e-9:.3f} s: bad reference ({exc}); "
-                                    "holding the ZMP")
-            velocity = np.zeros(2)
+            self.health.reject(stamp * 1e-9, "reference", exc)
+            velocity = np.zeros(2)  # the ZMP held
         else:
             velocity = sample.zmp_velocity_mps
         self.integrate(velocity)
         self.t_ns += self.delta_ns
-        self.timer.stop()
+        self.health.end_cycle(stamp * 1e-9)
         failure = divergence(self.config, self.state)
         if failure and self.fell is None:
             self.fell = failure
-            self.get_logger().warn(f"t = {self.t_ns * 1e-9:.3f} s: {failure}")
+            self.health.error(self.t_ns * 1e-9, f"t = {self.t_ns * 1e-9:.3f} s: fell "
+                              f"({failure})", {"fell": failure, "fault": "fall"})
         if self.duration_ns and self.t_ns >= self.duration_ns:
             self.publish_diagnostics()
             self.finished = True
@@ -169,11 +197,17 @@ class LipPlantNode(Node):
         begin = self.t_ns
         end = self.t_ns + self.delta_ns
         cuts = [begin] + [t for t in self._wrench_times if begin < t < end] + [end]
+        if self.fell is not None and not self.frozen:
+            offset = self.state[:, 0] - self.state[:, 2]
+            self.frozen = float(np.hypot(*offset)) > 10.0 * self.config.divergence_threshold_m
+        if self.frozen:  # lying on the floor: the LIP no longer describes it
+            self.state[:, 1] = 0.0
+            return
         for a, b in zip(cuts[:-1], cuts[1:]):
             self.state = self.lip.step(self.state, zmp_velocity_mps, (b - a) * 1e-9,
                                        self.force_at(a))
 
-    def publish_state(self) -> None:
+    def publish_state(self, resend: bool = False) -> None:
         """/clock, then the measured CoM state of t_k (the first one starts the pacing)."""
         if self._pacer is None and self.real_time_factor > 0.0 and self.started:
             self._pacer = self.create_timer(
@@ -182,18 +216,23 @@ class LipPlantNode(Node):
         clock = Clock()
         clock.clock = ns_to_time(self.t_ns)
         self.pub_clock.publish(clock)
-        self.round_trip.start()
+        if not resend:
+            self.round_trip.start()
         self.pub_state.publish(com_state_to_cdr(self.state[:, 0], self.state[:, 1],
                                                 self.config.com_height_m, self.t_ns))
 
     def publish_diagnostics(self) -> None:
-        """Cycle statistics and whether the plant has fallen."""
-        values = dict(self.timer.summary())
-        values.update({f"latency_{k}": v for k, v in self.round_trip.summary().items()})
+        """Cycle statistics and whether the plant has fallen (ERROR) or its input stalled."""
+        values = {f"latency_{k}": v for k, v in self.round_trip.summary().items()}
         values["fell"] = self.fell or "no"
-        self.pub_diag.publish(diagnostics("lip_plant_node", self.t_ns * 1e-9, self.fell is None,
-                                          "walking" if self.fell is None else self.fell,
-                                          values))
+        stalled = self.health.watchdog.stalled
+        if self.fell is not None:
+            level, message = ERROR, self.fell
+        elif stalled:
+            level, message = ERROR, "reference stalled"
+        else:
+            level, message = OK, "walking"
+        self.health.publish(self.t_ns * 1e-9, level, message, values)
 
 
 def main(args: list[str] | None = None) -> int:

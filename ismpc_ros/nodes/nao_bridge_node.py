@@ -13,6 +13,12 @@ or a plant that fell, from ``/diagnostics``). Measured ``joint_states`` (nao_lol
 naoqi_driver) are read when present: the tracking error is reported in ``/diagnostics``, with
 the IK cost, residuals, unreachable targets and the limits that bound.
 
+When the references stop coming (the gait generator died, or sim time stopped with it), a
+steady-clock watchdog reports it within ``watchdog_periods`` gait periods (ERROR), the bridge
+holds the last command (resent every command period, on the steady clock) and, after
+``stall_hold_s``, ramps the stiffness down over ``stiffness_ramp_s``: a safe stop, final.
+No command leaves the node unless every angle is finite.
+
 Commands are timed by the node's clock (sim time under the LIP plant): each timer tick sends
 every grid instant that has come and whose reference has arrived, so a clock that jumps one
 control period at a time still gets every 12 ms command, stamped with its own instant.
@@ -23,8 +29,8 @@ from __future__ import annotations
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -42,16 +48,17 @@ from ismpc_ros.core.nao_ik import DEFAULT_COM_HEIGHT_OFFSET_M, NaoLegIk
 from ismpc_ros.core.nao_joints import DEFAULT_UPPER_BODY_POSTURE, nao_lola_command
 from ismpc_ros.core.nao_model import load_nao_model
 from msg_adapters.joints import command_to_joint_state, joint_state_to_angles
-from msg_adapters.outputs import diagnostics
 from msg_adapters.references import cdr_to_reference
 
 from .common import (
     CYCLE_QOS,
     NodeConfigError,
     declare_float_parameter,
+    declare_parameter,
     declare_robot_config,
     run,
 )
+from .health import ERROR, OK, WARN, NodeHealth
 
 try:  # nao_lola's command messages, on the robot PC only
     from nao_lola_command_msgs.msg import JointPositions, JointStiffnesses
@@ -77,9 +84,14 @@ class NaoBridgeNode(Node):
         stiffness = declare(self, "stiffness", 1.0, 0.0, 1.0, "motor stiffness once ramped up")
         ramp = declare(self, "stiffness_ramp_s", 1.0, 0.0, 60.0,
                        "stiffness ramp duration, up at start and down at stop [s]")
-        self.declare_parameter("urdf_path", "", ParameterDescriptor(
-            description="URDF of the robot ('' = the package's NAO V5 model)"))
-        urdf = str(self.get_parameter("urdf_path").value)
+        urdf = str(declare_parameter(self, "urdf_path", "",
+                                     "URDF of the robot ('' = the package's NAO V5 model)"))
+        watchdog_periods = declare(self, "watchdog_periods", 2.0, 1.0, 1000.0,
+                                   "gait periods without a reference before it counts as "
+                                   "stalled (ERROR)")
+        self.stall_hold_s = declare(self, "stall_hold_s", 0.5, 0.0, 60.0,
+                                    "how long the last command is held on a stall before the "
+                                    "stiffness ramps down [s]")
         try:
             settings = BridgeSettings(command_rate_hz=rate, com_height_offset_m=offset,
                                       stiffness=stiffness, stiffness_ramp_s=ramp)
@@ -92,24 +104,34 @@ class NaoBridgeNode(Node):
             raise NodeConfigError(2) from None
         self.bridge = NaoBridge(settings, NaoLegIk(model))
         self.ramp = StiffnessRamp(settings.stiffness, settings.stiffness_ramp_s)
+        #: the ramp down of a stall, on the steady clock (sim time may stand still)
+        self.stall_ramp: StiffnessRamp | None = None
+        self.stalled_since_s: float | None = None
+        self.stall_holds = 0
+        self.refused_commands = 0
         self.fallen = ""
         self.measured: dict[str, float] = {}
         self.bad_references = 0
         self.reported_limited = self.reported_unreachable = 0
         self.last_diag_s = -math.inf
         self.pub_commands = self.create_publisher(JointState, "joint_commands", CYCLE_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.health = NodeHealth(self, self.config.sampling_time_s)
         self.pub_lola_positions = self.pub_lola_stiffness = None
         if JointPositions is not None:
             self.pub_lola_positions = self.create_publisher(
                 JointPositions, "effectors/joint_positions", 10)
             self.pub_lola_stiffness = self.create_publisher(
                 JointStiffnesses, "effectors/joint_stiffnesses", 10)
-        self.create_subscription(MultiDOFJointTrajectory, "reference", self.on_reference,
+        guard = self.health.guard
+        self.create_subscription(MultiDOFJointTrajectory, "reference", guard(self.on_reference),
                                  CYCLE_QOS, raw=True)
-        self.create_subscription(JointState, "joint_states", self.on_joint_states, 10)
-        self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
-        self.create_timer(1.0 / rate, self.flush)
+        self.create_subscription(JointState, "joint_states", guard(self.on_joint_states), 10)
+        self.create_subscription(DiagnosticArray, "/diagnostics", guard(self.on_diagnostics),
+                                 10)
+        self.create_timer(1.0 / rate, guard(self.flush))
+        self.health.watch(("reference",), watchdog_periods, on_stall=self.on_stall)
+        self.create_timer(1.0 / rate, guard(self.hold_tick),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"NAO model {model.source} ({model.total_mass_kg:.3f} kg), "
                                f"commands at {rate:g} Hz"
                                + ("" if JointPositions is None else ", nao_lola topics on"))
@@ -122,8 +144,12 @@ class NaoBridgeNode(Node):
             self.bridge.add_reference(gait_reference_of(sample))
         except IsmpcError as exc:
             self.bad_references += 1
-            self.get_logger().error(f"ignored reference: {exc}")
+            self.health.reject(self.health.now_s(), "reference", exc)
             return
+        self.health.arrived("reference")
+        self.health.watchdog.arm()
+        if self.stall_ramp is None:
+            self.stalled_since_s = None  # back before the stiffness went down
         if not self.fallen:
             self.ramp.start()
         self.flush()
@@ -133,19 +159,46 @@ class NaoBridgeNode(Node):
         try:
             self.measured = joint_state_to_angles(msg)
         except IsmpcError as exc:
-            self.get_logger().error(f"ignored joint_states: {exc}", throttle_duration_sec=5.0)
+            self.health.reject(self.health.now_s(), "joint_states", exc)
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         """A fall (the plant fell, or IS-MPC failed) ramps the stiffness down."""
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             fell = values.get("fell", "no") not in ("no", "")
-            failed = (status.name.endswith("gait_generator_node")
-                      and status.level != DiagnosticStatus.OK)
+            failed = values.get("fault") == "ismpc_infeasible"
             if (fell or failed) and not self.fallen:
                 self.fallen = status.message or "fall"
                 self.ramp.stop()
                 self.get_logger().warn(f"{status.name}: {self.fallen}; stiffness ramps down")
+
+    def on_stall(self, name: str, age_s: float) -> None:
+        """The references stopped: hold the last command from now on (see hold_tick)."""
+        self.stalled_since_s = time.monotonic() - age_s
+
+    def hold_tick(self) -> None:
+        """Steady-clock tick: while the references are stalled, hold, then ramp down."""
+        if self.stalled_since_s is None:
+            return
+        last = self.bridge.last_command
+        now = time.monotonic()
+        if self.stall_ramp is None and now - self.stalled_since_s >= self.stall_hold_s:
+            level = self.ramp.level
+            self.stall_ramp = StiffnessRamp(max(level, 1e-9), self.ramp.ramp_s)
+            self.stall_ramp.level = level
+            self.stall_ramp.at(now)
+            self.stall_ramp.stop()
+            self.fallen = self.fallen or "references stalled"
+            self.ramp.stop()
+            self.health.error(self.health.now_s(), "references stalled: stiffness ramps down",
+                              {"fault": "stall_ramp_down"})
+        stiffness = self.stall_ramp.at(now) if self.stall_ramp is not None else None
+        if last is not None:
+            self.stall_holds += 1
+            stamp = max(self.get_clock().now().nanoseconds, last.t_ns + self.bridge.period_ns)
+            self.publish_command(self.bridge.hold_last(stamp), stiffness)
+        if self.stall_holds % 40 == 1:
+            self.publish_diagnostics(self.health.now_s())
 
     # --- outputs --------------------------------------------------------------------------------
     def flush(self) -> None:
@@ -165,23 +218,33 @@ class NaoBridgeNode(Node):
             self.last_diag_s = t_s
             self.publish_diagnostics(t_s)
 
-    def publish_command(self, command: JointCommand) -> None:
-        """joint_commands, and nao_lola's effectors when available."""
+    def publish_command(self, command: JointCommand, stiffness: float | None = None) -> None:
+        """joint_commands, and nao_lola's effectors when available (finite angles only)."""
+        if not all(math.isfinite(v) for v in command.positions.values()) or not all(
+                math.isfinite(v) for v in command.velocities.values()):
+            self.refused_commands += 1
+            self.health.error(command.t_ns * 1e-9, "a joint command with non-finite angles "
+                              "was refused", {"fault": "command_refused"}, key="nonfinite")
+            return
         self.pub_commands.publish(command_to_joint_state(command.t_ns, command.positions,
                                                          command.velocities))
         if self.pub_lola_positions is not None:
             indexes, positions = nao_lola_command(command.positions)
             self.pub_lola_positions.publish(JointPositions(indexes=indexes,
                                                            positions=positions))
-            level = self.ramp.at(command.t_ns * 1e-9)
+            level = self.ramp.at(command.t_ns * 1e-9) if stiffness is None else stiffness
             self.pub_lola_stiffness.publish(JointStiffnesses(
                 indexes=indexes, stiffnesses=[level] * len(indexes)))
 
     def publish_diagnostics(self, t_s: float) -> None:
         """IK cost and residuals, unreachable targets, limits, stiffness, tracking."""
         values = self.bridge.stats.summary()
-        values.update({"stiffness": round(self.ramp.at(t_s), 4),
+        stiffness = (self.stall_ramp.at(time.monotonic()) if self.stall_ramp is not None
+                     else self.ramp.at(t_s))
+        values.update({"stiffness": round(stiffness, 4),
                        "bad_references": self.bad_references,
+                       "stall_holds": self.stall_holds,
+                       "refused_commands": self.refused_commands,
                        "fall": self.fallen or "no",
                        "nao_lola": "on" if self.pub_lola_positions is not None else "off"})
         last = self.bridge.last_command
@@ -194,8 +257,15 @@ class NaoBridgeNode(Node):
         newly_unreachable = stats.unreachable - self.reported_unreachable
         self.reported_limited, self.reported_unreachable = (stats.limited_commands,
                                                             stats.unreachable)
-        ok = not (newly_unreachable or newly_limited or self.fallen)
-        if self.fallen:
+        if self.fallen or self.stalled_since_s is not None:
+            level = ERROR
+        elif newly_unreachable or newly_limited:
+            level = WARN
+        else:
+            level = OK
+        if self.stalled_since_s is not None and not self.fallen:
+            message = "references stalled: holding the last command"
+        elif self.fallen:
             message = f"fall ({self.fallen}): stiffness down"
         elif newly_unreachable:
             message = (f"{newly_unreachable} unreachable targets clamped "
@@ -205,7 +275,7 @@ class NaoBridgeNode(Node):
                        f"({values.get('limited_joints', '')})")
         else:
             message = "ok"
-        self.pub_diag.publish(diagnostics("nao_bridge_node", t_s, ok, message, values))
+        self.health.publish(t_s, level, message, values)
 
     def ramp_down(self) -> None:
         """On stop: bring the stiffness to zero over the ramp, in LoLA cycles (nao_lola only)."""

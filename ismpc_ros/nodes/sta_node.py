@@ -5,34 +5,42 @@ swing state of the previous cycle (``reference`` and ``footsteps`` of t_{k-1}, f
 generator), runs QP-STA, and publishes ``adapted_timing`` (the candidates unchanged when STA is
 disabled with the ``sta_enabled`` parameter) and the estimated feasibility region F_est on
 ``feasibility_region`` (geometry_msgs/PolygonStamped in the (x_u, y_u) plane).
+
+It never stalls the chain: an unusable state is replaced by the gait generator's prediction
+(the reference of t_{k-1} holds the CoM at t_k), an STA that cannot run or whose result fails
+its checks passes the candidates through, and an unusable candidate timing republishes the last
+adapted timing restamped, each said with an ERROR diagnostic. Restarted into a running walk it
+simply takes the next complete cycle (its state is rebuilt from the plan).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ismpc_ros.core.errors import IsmpcError
+from ismpc_ros.core.plan_checks import check_com_state
 from ismpc_ros.core.simulation import TimingContext
 from ismpc_ros.core.sta import StepTimingAdapter
-from msg_adapters.outputs import diagnostics, first_chosen_footstep_cdr, region_to_polygon
+from msg_adapters.cdr import restamp
+from msg_adapters.outputs import first_chosen_footstep_cdr, region_to_polygon
 from msg_adapters.plans import SOLE_FRAMES, plan_to_cdr
 from msg_adapters.references import cdr_to_reference
-from msg_adapters.stamps import serialized_stamp_ns
 from msg_adapters.state import cdr_to_com_state
 
 from .common import (
     CYCLE_QOS,
     CycleInputs,
-    CycleTimer,
     TimedPlanDecoder,
+    declare_float_parameter,
+    declare_parameter,
     declare_robot_config,
     run,
 )
+from .health import ERROR, OK, WARN, NodeHealth
 
 
 class StaNode(Node):
@@ -41,12 +49,16 @@ class StaNode(Node):
     def __init__(self) -> None:
         super().__init__("sta_node")
         self.config = declare_robot_config(self)
-        self.declare_parameter("sta_enabled", True)
-        enabled = bool(self.get_parameter("sta_enabled").value)
+        enabled = bool(declare_parameter(self, "sta_enabled", True,
+                                         "adapt the step timing (false: candidates pass)"))
+        watchdog_periods = declare_float_parameter(
+            self, "watchdog_periods", 2.0, 1.0, 1000.0,
+            "control periods without an input before it counts as stalled (ERROR)")
         self.adapter = StepTimingAdapter(self.config, enabled=enabled)
         self.delta_ns = round(self.config.sampling_time_s * 1e9)
         self.inputs = CycleInputs(("plan", "state", "reference", "footsteps"))
-        self.timer = CycleTimer(self.config.sampling_time_s)
+        self.health = NodeHealth(self, self.config.sampling_time_s)
+        self.timer = self.health.timer
         self.support_key: tuple | None = None
         self.touchdown_s = 0.0
         self.statuses: dict[str, int] = {}
@@ -57,20 +69,41 @@ class StaNode(Node):
         self.last_output: bytes | None = None  # serialized adapted_timing
         self.pub_adapted = self.create_publisher(Path, "adapted_timing", CYCLE_QOS)
         self.pub_region = self.create_publisher(PolygonStamped, "feasibility_region", CYCLE_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Path, "candidate_timing", self.on_plan, CYCLE_QOS, raw=True)
+        guard = self.health.guard
+        self.create_subscription(Path, "candidate_timing", guard(self.on_plan), CYCLE_QOS,
+                                 raw=True)
         self.decoder = TimedPlanDecoder()
-        self.create_subscription(Odometry, "com_state", self.on_state, CYCLE_QOS, raw=True)
-        self.create_subscription(MultiDOFJointTrajectory, "reference", self.on_reference,
+        self.create_subscription(Odometry, "com_state", guard(self.on_state), CYCLE_QOS,
+                                 raw=True)
+        self.create_subscription(MultiDOFJointTrajectory, "reference", guard(self.on_reference),
                                  CYCLE_QOS, raw=True)
-        self.create_subscription(Path, "footsteps", self.on_footsteps, CYCLE_QOS, raw=True)
+        self.create_subscription(Path, "footsteps", guard(self.on_footsteps), CYCLE_QOS,
+                                 raw=True)
+        self.health.watch(("candidate_timing", "com_state", "reference", "footsteps"),
+                          watchdog_periods)
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """One throwaway decision on the standing start, so the first real cycle is warm."""
+        from ismpc_ros.core.gait import GaitSchedule
+        from ismpc_ros.core.simulation import initial_state
+
+        plan = GaitSchedule.standing_start(self.config).window(0.0)
+        adapter = StepTimingAdapter(self.config, enabled=True)
+        context = TimingContext(True, 0.0, np.zeros(3), None)
+        adapter.adapt(0.0, plan, initial_state(self.config), context)
+        plan_to_cdr(plan.retimed(plan.next_landing_time_s, True), 0)
+        self.timer.summary()
 
     # Inputs arrive serialized and are decoded on arrival: the timing of t_k, the reference
     # and footsteps of t_{k-1} usually come before the state of t_k, whose cycle then only
     # reads the state and solves.
     def on_plan(self, msg: bytes) -> None:
         """Timing of cycle t_k (decoded only when it changed)."""
-        stamp = TimedPlanDecoder.stamp_ns(msg)
+        self.health.arrived("candidate_timing")
+        stamp = self.health.stamp_ns("candidate_timing", msg)
+        if stamp is None:
+            return
         if stamp == self.last_cycle_ns and self.last_output is not None:
             self.pub_adapted.publish(self.last_output)  # resent upstream: ours was lost
             return
@@ -83,25 +116,33 @@ class StaNode(Node):
 
     def on_state(self, msg: bytes) -> None:
         """Measured CoM state of cycle t_k."""
-        self.inputs.offer("state", serialized_stamp_ns(msg), msg)
-        self.process()
+        self.health.arrived("com_state")
+        stamp = self.health.stamp_ns("com_state", msg)
+        if stamp is not None:
+            self.inputs.offer("state", stamp, msg)
+            self.process()
 
     def on_reference(self, msg: bytes) -> None:
         """The gait generator's reference of t_{k-1} (the swing foot at t_k)."""
+        self.health.arrived("reference")
         self._offer_previous("reference", msg, cdr_to_reference)
 
     def on_footsteps(self, msg: bytes) -> None:
         """The gait generator's footsteps of t_{k-1} (x_f^{1|k-1})."""
+        self.health.arrived("footsteps")
         self._offer_previous("footsteps", msg, first_chosen_footstep_cdr)
 
     def _offer_previous(self, name: str, msg: bytes, decode) -> None:
-        """Decode an output of cycle k-1 for cycle k (None, logged, when it is unusable)."""
+        """Decode an output of cycle k-1 for cycle k (None, reported, when it is unusable)."""
+        stamp = self.health.stamp_ns(name, msg)
+        if stamp is None:
+            return
         try:
             value = decode(msg)
         except IsmpcError as exc:
-            self.get_logger().error(f"unusable {name} ({exc})")
+            self.health.reject(stamp * 1e-9, name, exc)
             value = None
-        self.inputs.offer(name, serialized_stamp_ns(msg) + self.delta_ns, value)
+        self.inputs.offer(name, stamp + self.delta_ns, value)
         self.process()
 
     def process(self) -> None:
@@ -114,15 +155,39 @@ class StaNode(Node):
         if self.last_cycle_ns is not None:
             self.inputs.drop_before(self.last_cycle_ns)
 
+    def _state(self, t: float, got: dict, plan) -> np.ndarray | None:
+        """The LIP state of t_k: measured, else the gait generator's prediction, else None."""
+        try:
+            _, com, com_velocity = cdr_to_com_state(got["state"])
+            check_com_state(self.config, com, com_velocity, plan.positions_in_world[1])
+        except IsmpcError as exc:
+            self.health.reject(t, "com_state", exc)
+            reference = got["reference"]
+            if reference is None:
+                return None
+            com = reference.joint("com", "next")
+            com_velocity = reference.velocities_next[0]
+        return np.array([[com[0], com_velocity[0], 0.0], [com[1], com_velocity[1], 0.0]])
+
+    def publish_adapted(self, t: float, data: bytes) -> None:
+        """adapted_timing of t_k; the cycle is over."""
+        self.last_output = data
+        self.pub_adapted.publish(data)
+        self.health.end_cycle(t)
+
     def cycle(self, stamp_ns: int, got: dict) -> None:
         """QP-STA at t_k; the candidates pass through when it cannot run."""
         self.timer.start()
         t = stamp_ns * 1e-9
         self.last_cycle_ns = stamp_ns
+        self.health.watchdog.arm()
         raw_plan, plan = got["plan"]
         if isinstance(plan, IsmpcError):
-            self.get_logger().error(f"cycle {t:.3f} s: unusable candidate_timing ({plan})")
-            self.timer.stop()
+            self.health.reject(t, "candidate_timing", plan)
+            if self.last_output is not None:
+                self.publish_adapted(t, restamp(self.last_output, stamp_ns))  # held
+            else:
+                self.timer.stop()
             return
         key = (tuple(plan.positions_in_world[1].tolist()), int(plan.sides[1]))
         if key != self.support_key:
@@ -133,42 +198,43 @@ class StaNode(Node):
         target = got["footsteps"]
         if got["reference"] is not None:
             swing = got["reference"].joint(SOLE_FRAMES[-int(plan.sides[1])], "next")
+        state = self._state(t, got, plan)
+        if state is None:
+            self.publish_adapted(t, raw_plan)
+            return
         try:
-            _, com, com_velocity = cdr_to_com_state(got["state"])
-            state = np.array([[com[0], com_velocity[0], 0.0], [com[1], com_velocity[1], 0.0]])
             context = TimingContext(in_ds, self.touchdown_s, swing, target)
             decision = self.adapter.adapt(t, plan, state, context)
-        except IsmpcError as exc:
-            self.get_logger().error(f"cycle {t:.3f} s: STA skipped ({exc})")
-            self.last_output = raw_plan
-            self.pub_adapted.publish(raw_plan)
-            self.timer.stop()
+            adapted = None
+            if decision.landing_time_s is not None:
+                adapted = plan.retimed(decision.landing_time_s, in_ds,
+                                       decision.following_step_s).validate()
+        except Exception as exc:  # noqa: BLE001 - whatever STA hits, the candidates go on
+            self.health.error(t, f"cycle {t:.3f} s: STA skipped, candidates passed through "
+                              f"({type(exc).__name__}: {exc})", {"fault": "sta_skipped"},
+                              key=f"skip:{type(exc).__name__}")
+            self.publish_adapted(t, raw_plan)
             return
         self.statuses[decision.status] = self.statuses.get(decision.status, 0) + 1
         if decision.following_step_s is not None:
             self.next_step_retimings += 1
             self.last_next_step_s = decision.following_step_s
-        if decision.landing_time_s is not None:
-            plan = plan.retimed(decision.landing_time_s, in_ds, decision.following_step_s)
-            self.last_output = plan_to_cdr(plan, stamp_ns)
-        else:
-            self.last_output = raw_plan  # the candidates, unchanged (no conversion)
-        self.pub_adapted.publish(self.last_output)
+        # the candidates unchanged need no conversion
+        self.publish_adapted(t, raw_plan if adapted is None else plan_to_cdr(adapted, stamp_ns))
         report = decision.report
-        if "xu_min" in report:
-            self.pub_region.publish(region_to_polygon(
-                (report["xu_min"], report["xu_max"], report["yu_min"], report["yu_max"]), t))
-        self.timer.stop()
+        region = tuple(report.get(k, np.nan) for k in ("xu_min", "xu_max", "yu_min", "yu_max"))
+        if np.isfinite(region).all():
+            self.pub_region.publish(region_to_polygon(region, t))
         if (stamp_ns // self.delta_ns) % 20 == 0 or decision.status.startswith("infeasible"):
-            values = dict(self.timer.summary())
-            values.update({f"status_{k}": v for k, v in self.statuses.items()})
+            values = {f"status_{k}": v for k, v in self.statuses.items()}
             values["next_step_retimings"] = self.next_step_retimings
             if self.last_next_step_s is not None:
                 values["last_next_step_s"] = [round(v, 6) for v in self.last_next_step_s]
             values["last_status"] = decision.status
-            self.pub_diag.publish(diagnostics(
-                "sta_node", t, not decision.status.startswith(("infeasible", "timing")),
-                decision.status, values))
+            stalled = self.health.watchdog.stalled
+            degraded = decision.status.startswith(("infeasible", "timing"))
+            level = ERROR if stalled else WARN if degraded else OK
+            self.health.publish(t, level, decision.status, values)
 
 
 def main(args: list[str] | None = None) -> int:
