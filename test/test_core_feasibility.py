@@ -432,3 +432,52 @@ def test_estimate_of_a_degenerate_interval_is_the_tangent():
     # and the slope is the tangent's: d/d dl (alpha dl + beta log dl) = alpha + beta / dl
     np.testing.assert_allclose(estimate.alpha_bar, coefficients.alpha + coefficients.beta / dl,
                                rtol=1e-12)
+
+
+# --- (e) a finite plan's standing footstep ------------------------------------------------------
+def standing_cases(cfg) -> list:
+    """(t_k, window) of a finite plan's closed-loop walk while its window ends standing."""
+    from ismpc_ros.core.candidate_generator import CandidateFootstep
+    from ismpc_ros.core.simulation import ClosedLoop
+
+    half = 0.5 * cfg.foot_separation_m
+    plan = []
+    for j in range(1, 4):
+        side = LEFT if j % 2 else RIGHT
+        landing = cfg.step_duration_s * j
+        plan.append(CandidateFootstep(0.04 * j, side * half, side, landing,
+                                      landing + cfg.double_support_duration_s))
+    loop = ClosedLoop(cfg, footstep_plan=plan)
+    out = []
+    for _ in range(int(round(3.0 / cfg.sampling_time_s))):
+        t = loop.time_s
+        assert "fell" not in loop.step()
+        window = loop.schedule.window(t)
+        if window.ends_standing and window.num_candidates >= 1:
+            out.append((t, window))
+    return out
+
+
+@pytest.mark.parametrize("setup", ["hrp4", "nao-fine"])
+def test_the_standing_footstep_is_fixed_in_f_as_in_the_qp(setup):
+    # F holds the standing footstep where the plan has it relative to the footstep before it,
+    # as IS-MPC's QP does: F's bounds are the QP's exact interval (LPs) but for the
+    # discretization margins
+    cfg = prop1_configs()[setup]
+    mpc = IsMpc(cfg)
+    cases = standing_cases(cfg)[::4]
+    assert len(cases) > 10
+    assert {plan.num_candidates for _, plan in cases} >= {1, 2}
+    assert {plan.is_double_support(t) for t, plan in cases} == {True, False}
+    for t, plan in cases:
+        bounds = feasibility_coefficients(t, plan, cfg).bounds()
+        center = plan.sliding_region_center(t)
+        middle = np.array([bounds[0] + bounds[1], bounds[2] + bounds[3]]) / 2.0
+        first, kinks = discretization_margins(cfg, t, plan, center)
+        for axis in range(2):
+            state = state_with(center, middle, cfg.eta)
+            lp_min, lp_max = qp_interval(mpc, t, plan, state, axis)
+            shrink = np.array([lp_min - bounds[2 * axis], bounds[2 * axis + 1] - lp_max])
+            rows = [2 * axis, 2 * axis + 1]
+            assert np.all(shrink >= -kinks[rows] - 1e-7), (t, shrink, kinks[rows])
+            assert np.all(shrink <= first[rows] + kinks[rows] + 1e-7), (t, shrink, first[rows])

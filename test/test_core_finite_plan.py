@@ -9,9 +9,12 @@ import pytest
 from factories import (
     ROBOTS,
     SolvedTick,
-    constraint_violations,
+    footsteps_in_horizon,
+    plan_arrays,
+    region_centers_eq1,
     robot_config,
     walk_and_capture,
+    zmp_samples,
 )
 
 from ismpc_ros.core.candidate_generator import CandidateFootstep
@@ -99,8 +102,9 @@ def test_a_finite_plan_ends_standing_with_the_feet_together(robot, sta):
 
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_standing_solutions_meet_the_constraints(robot):
-    # IS-MPC's solutions while the plan closes and stands: the ZMP in the sliding region of
-    # eq. (1) with the standing footstep fixed, the closing step within the kinematic limits
+    # IS-MPC's solutions while the plan closes and stands, against eq. (1) read directly: the
+    # ZMP in the sliding region of the chosen footsteps, the steps within the kinematic limits
+    # and the standing footstep where the plan has it relative to the footstep before it
     cfg = robot_config(robot)
     plan = forward_plan(cfg, 3, 0.3 * cfg.admissible_x_m / 2.0)
     loop = ClosedLoop(cfg, footstep_plan=plan)
@@ -109,28 +113,38 @@ def test_standing_solutions_meet_the_constraints(robot):
 
     def capturing(t_s, window, state):
         solution = solve(t_s, window, state)
-        captured.append((t_s, window, np.array(state), solution))
+        captured.append(SolvedTick(t_s, window, np.array(state), solution))
         return solution
 
     loop.mpc.solve = capturing
     for _ in range(int(round((plan[-1].landing_time_s + 3.0) / cfg.sampling_time_s))):
         assert "fell" not in loop.step()
-
+    half_zmp = 0.5 * np.array([cfg.footprint_x_m, cfg.footprint_y_m])
+    half_kin = 0.5 * np.array([cfg.admissible_x_m, cfg.admissible_y_m])
     checked = 0
-    for t, window, state, solution in captured:
+    for tick in captured:
+        window, solution = tick.plan, tick.solution
         if not window.ends_standing:
             continue
         checked += 1
         window.validate()
-        violations = constraint_violations(SolvedTick(t, window, state, solution), cfg)
-        assert violations["zmp"] <= 1e-6, (t, violations)
-        assert violations["kinematic_x"] <= 1e-6 and violations["kinematic_y"] <= 1e-6
-        assert solution.num_footsteps_in_horizon <= window.num_steps
-        row = window.num_candidates - 1
-        if 0 <= row < solution.footsteps_in_world.shape[0]:
-            # the standing footstep is not moved
-            np.testing.assert_allclose(solution.footsteps_in_world[row],
-                                       window.positions_in_world[-1], atol=1e-9)
+        positions, sides, landing, ds_end = plan_arrays(window)
+        inside = footsteps_in_horizon(window, tick.t_s, cfg.horizon_s)  # with the standing one
+        assert solution.num_footsteps_in_horizon == min(inside, window.num_steps)
+        chosen = np.asarray(solution.footsteps_in_world)[:inside]
+        for j in range(1, inside + 1):
+            step = chosen[j - 1] - positions[j]  # from the chosen (or realized) one before
+            if j <= window.num_steps:
+                assert abs(step[0]) <= half_kin[0] + 1e-9
+                assert abs(step[1] - sides[j + 1] * cfg.foot_separation_m) <= half_kin[1] + 1e-9
+            else:  # the standing footstep: the plan's step from the footstep before it
+                np.testing.assert_allclose(step, window.positions_in_world[j + 1]
+                                           - window.positions_in_world[j], atol=1e-9)
+            positions[j + 1] = chosen[j - 1]
+        times = tick.t_s + cfg.sampling_time_s * np.arange(1, cfg.horizon_steps + 1)
+        centers = region_centers_eq1(positions, landing, ds_end, times)
+        zmp = zmp_samples(tick, cfg.sampling_time_s)
+        assert np.all(np.abs(zmp - centers) <= half_zmp + 1e-6), tick.t_s
     assert checked >= int(round(3.0 / cfg.sampling_time_s))
 
 

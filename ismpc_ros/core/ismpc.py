@@ -5,8 +5,8 @@ x_f^1..x_f^F. The cost is ||Xdot_z||^2 + mu ||X_f - X_f_hat||^2; the constraints
 constraint (1) with the sliding double-support region, the kinematic constraint (3) (with ell
 and the side sign in y), and the stability constraint (5) with the anticipative tail computed
 from the candidate footsteps beyond the horizon. A finite plan's standing footstep (the midpoint
-of the feet, see footsteps.py) is no decision variable: its ramp is part of the fixed center of
-the ZMP region, and the last footstep is held in the tail.
+of the feet, see footsteps.py) is held where the plan has it relative to the footstep before it
+(an equality on its kinematic row), is not counted in F, and is held in the tail.
 
 Each tick's QP is local: the ZMP trajectory is written relative to the current ZMP and the
 footsteps relative to the support footstep x_f^0, so solvers work with small numbers wherever
@@ -195,11 +195,10 @@ class IsMpc:
         c = self._c
         horizon_end = t_s + self.horizon_s
         cache = self._plan_cache(plan)
-        f_ramps = max(bisect_left(cache.landings, horizon_end - 1e-12) - 1, 0)
-        if f_ramps > self._capacity:
-            self._build_structure(f_ramps + 1)
+        f_in = max(bisect_left(cache.landings, horizon_end - 1e-12) - 1, 0)
+        if f_in > self._capacity:
+            self._build_structure(f_in + 1)
             cache = self._plan_cache(plan)
-        f_in = min(f_ramps, cache.num_steps)  # a standing footstep is no decision variable
 
         # sigma_j at the samples (j = 0..cap+1) and the footstep block of the ZMP rows
         block = cache.sigma_block
@@ -218,13 +217,6 @@ class IsMpc:
         zmp_lower = lower[:, 1:c + 1]
         np.multiply(cache.increment_0, sigma[:, 0], out=zmp_lower)
         zmp_lower += ((px0 - ox - self._half_zmp[0, 0],), (py0 - oy - self._half_zmp[1, 0],))
-        standing = cache.standing_ramp
-        if standing and standing <= f_ramps:
-            # the standing footstep x'_N is fixed: its term x'_N sigma_N of the center moves to
-            # the bounds and its (free) variable leaves the ZMP rows
-            if standing <= self._capacity:
-                self._a_footsteps[:, standing - 1] = 0.0
-            zmp_lower += cache.standing_offset * sigma[:, standing]
         np.add(zmp_lower, cache.zmp_width, out=upper[:, 1:c + 1])
 
         tail_x, tail_y = cache.tail(t_s, horizon_end)
@@ -244,7 +236,8 @@ class IsMpc:
 
         f = cache.f
         return (AxisProblem(f[0], self._a, lower[0], upper[0], ox, px1),
-                AxisProblem(f[1], self._a, lower[1], upper[1], oy, py1), f_in)
+                AxisProblem(f[1], self._a, lower[1], upper[1], oy, py1),
+                min(f_in, cache.num_steps))  # a standing footstep is no step
 
     def solve(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
         """Run one IS-MPC iteration at time t_s [s] for the LIP state (2, 3)."""
@@ -305,11 +298,15 @@ class _PlanCache:
         self.kin_lower = np.array([[-hkx] * cap, [v - hky for v in nominal_y]])
         self.kin_upper = np.array([[hkx] * cap, [v + hky for v in nominal_y]])
         x1, y1 = pos[1]
-        #: candidates that are steps (decision variables); a standing footstep, fixed, is the
-        #: last ramp (index standing_ramp, 0 when there is none), at standing_offset from x^0
+        #: candidates that are steps; a standing footstep (the last candidate) is not one
         self.num_steps = plan.num_steps
-        self.standing_ramp = num_ramps - 1 if self.num_steps < num_ramps - 1 else 0
-        self.standing_offset = np.array([[pos[-1][0] - x1], [pos[-1][1] - y1]])
+        standing = num_ramps - 2  # its variable's index, when there is one
+        if self.num_steps < num_ramps - 1 and standing < cap:
+            # fixed where the plan has it relative to the footstep before it: an equality on
+            # the kinematic row x'_N - x'_{N-1}
+            step = self.increments[standing + 1]
+            self.kin_lower[:, standing] = step
+            self.kin_upper[:, standing] = step
         weight = -2.0 * cfg.footstep_weight
         cand = [pos[2 + i] if i < take else pos[1 + take] for i in range(cap)]
         zeros = [0.0] * c
