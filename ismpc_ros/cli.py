@@ -164,6 +164,15 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--ticks", type=int, default=MIN_TICKS,
                        help=f"receding-horizon ticks per row, {MIN_TICKS} to {MAX_TICKS}")
     bench.add_argument("--json", metavar="OUT", help="also write the figures as JSON")
+
+    fl = sub.add_parser("faults", help="inject faults into the running graph, one fresh graph "
+                        "each, and tabulate how it coped")
+    fl.add_argument("--robot", default="hrp4", help="hrp4 (default) or nao (with the bridge)")
+    fl.add_argument("--fault", action="append", default=[], metavar="NAME",
+                    help="only this fault (repeatable; default: all)")
+    fl.add_argument("--out", default="out/faults", metavar="DIR",
+                    help="where each fault's bag and logs go")
+    fl.add_argument("--json", metavar="OUT", help="also write the results as JSON")
     return parser
 
 
@@ -478,8 +487,17 @@ def _bench(args: argparse.Namespace) -> int:
     return bench_main(ticks, None if json_out is None else str(json_out))
 
 
+def _faults(args: argparse.Namespace) -> int:
+    from .faults import main as faults_main
+
+    load_robot(args.robot)
+    json_out = output_file("json", args.json)
+    return faults_main(args.robot, args.fault, str(output_directory(args.out)),
+                       None if json_out is None else str(json_out))
+
+
 COMMANDS = {"simulate": _simulate, "sweep": _sweep, "demo": _demo, "replay": _replay,
-            "reproduce": _reproduce, "figures": _figures, "bench": _bench}
+            "reproduce": _reproduce, "figures": _figures, "bench": _bench, "faults": _faults}
 
 
 def one_line(error: BaseException) -> str:

@@ -25,6 +25,8 @@ NODES = ("footstep_plan_node", "sta_node", "gait_generator_node", "lip_plant_nod
 #: the robot bridges that join the graph (joint commands from the gait references)
 BRIDGES = {"nao": "nao_bridge_node"}
 REPO_ROOT = Path(__file__).resolve().parent.parent
+#: the watchdog of a lock-step run (no wall-clock rhythm): 100 periods, 1 s for HRP-4
+LOCK_STEP_WATCHDOG_PERIODS = 100.0
 
 
 @dataclass
@@ -95,16 +97,24 @@ def _param_args(values: dict[str, Any]) -> list[str]:
 
 
 def start_nodes(run: GraphRun, domain_id: int, log_dir: Path,
-                names: tuple[str, ...] = NODES) -> dict[str, subprocess.Popen]:
-    """Start nodes of the graph as separate processes."""
+                names: tuple[str, ...] = NODES,
+                remaps: dict[str, dict[str, str]] | None = None) -> dict[str, subprocess.Popen]:
+    """Start nodes of the graph as separate processes (remaps: node -> {from: to})."""
     params = params_directory() / f"{run.robot}.yaml"
     env = graph_environment(domain_id)
-    common = {"use_sim_time": True, **run.extra_parameters}
+    common: dict[str, Any] = {"use_sim_time": True}
+    if run.real_time_factor <= 0.0:
+        # lock-step runs as fast as the graph answers: a slow cycle there is no stall, only
+        # paced runs (a robot's rhythm) judge inputs missing for two periods
+        common["watchdog_periods"] = LOCK_STEP_WATCHDOG_PERIODS
+    common.update({k: v for k, v in run.extra_parameters.items() if k != "min_subscribers"})
     per_node = {
         "sta_node": {"sta_enabled": run.sta},
         "lip_plant_node": {"duration_s": float(run.duration_s),
                            "real_time_factor": float(run.real_time_factor),
-                           "min_subscribers": 4},  # plan, STA, gait generator, recorder
+                           # plan, STA, gait generator, recorder (unless the run says)
+                           "min_subscribers": int(run.extra_parameters.get("min_subscribers",
+                                                                           4))},
     }
     procs = {}
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -113,6 +123,8 @@ def start_nodes(run: GraphRun, domain_id: int, log_dir: Path,
         values.update(per_node.get(name, {}))
         cmd = executable_command(name) + ["--ros-args", "--params-file", str(params),
                                           *_param_args(values)]
+        for source, target in ((remaps or {}).get(name) or {}).items():
+            cmd += ["-r", f"{source}:={target}"]
         log = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
         procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                        cwd=str(REPO_ROOT))
@@ -395,9 +407,10 @@ def analyze_bag(bag_path: str | Path, eta: float) -> dict[str, Any]:
             if isinstance(msg, (bytes, bytearray, memoryview)):
                 continue
             if topic == "/diagnostics":
-                for status in msg.status:
-                    diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
-                    diagnostics[status.name]["message"] = status.message
+                for status in msg.status:  # the latest value of every key a node reported
+                    values = diagnostics.setdefault(status.name, {})
+                    values.update({kv.key: kv.value for kv in status.values})
+                    values["message"] = status.message
                 continue
             if topic == "/external_wrench":
                 wrenches.append(msg)

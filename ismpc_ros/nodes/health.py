@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ismpc_ros.core.errors import IsmpcError
@@ -168,6 +169,14 @@ class NodeHealth:
         self._on_resume: Callable[[str], None] | None = None
         self._on_tick: Callable[[], None] | None = None
         self._logged: set[str] = set()
+        self.clock_jumps = 0
+        self._jump_handle = None
+        clock = node.get_clock()
+        if hasattr(clock, "create_jump_callback"):  # a clock that jumps back is reported
+            self._jump_handle = clock.create_jump_callback(
+                JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                              on_clock_change=False),
+                post_callback=self.guard(self.on_clock_jump))
         warm_statistics()
 
     # --- diagnostics ------------------------------------------------------------------------
@@ -207,6 +216,14 @@ class NodeHealth:
         except IsmpcError as exc:
             self.reject(self.now_s(), topic, exc)
             return None
+
+    def on_clock_jump(self, jump: Any) -> None:
+        """The node's clock went backwards (a second /clock source, a replay restarted)."""
+        self.clock_jumps += 1
+        back_s = -jump.delta.nanoseconds * 1e-9
+        self.error(self.now_s(), f"clock jumped back by {back_s:.3f} s; cycles stay keyed by "
+                   "their message stamps", {"fault": "clock_jump", "clock_jumps":
+                                            self.clock_jumps}, key="clock_jump")
 
     # --- callbacks ----------------------------------------------------------------------------
     def guard(self, callback: Callable[..., Any]) -> Callable[..., Any]:

@@ -1,0 +1,121 @@
+"""Faults injected into the running graph (``python -m ismpc_ros faults``), one class each.
+
+Every run is a fresh multi-process graph in a domain of its own, paced at real time; the
+assertions are on what the record shows (alarms, lost cycles, non-finite values, how the walk
+ended), never on how many periods the detection took on this machine: that figure is the
+command's table, in the README.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from ismpc_ros.faults import FAULTS_BY_NAME, _finite_floats, analyze, format_table, run_fault
+
+
+
+def run(name: str, tmp_path, robot: str = "hrp4", offset: int = 0) -> dict:
+    domain = 150 + (os.getpid() + offset) % 50
+    return run_fault(FAULTS_BY_NAME[name], robot, tmp_path / name, domain)
+
+
+def assert_no_garbage(result: dict) -> None:
+    assert result["nonfinite_messages"] == {}, result
+    assert result["cycles_lost"] == 0, result
+    assert result["fell"] is None, result
+
+
+@pytest.mark.parametrize("name", ["nan_state", "absurd_state"])
+def test_a_bad_state_is_rejected_and_the_walk_goes_on(name, tmp_path):
+    result = run(name, tmp_path, offset=1 if name == "nan_state" else 2)
+    assert_no_garbage(result)
+    assert result["detected"] is not None and result["detected"]["level"] == "ERROR"
+    assert "com_state" in result["detected"]["message"]
+    assert result["last_state_s"] == pytest.approx(3.0 - 0.01)
+
+
+@pytest.mark.parametrize("name", ["huge_steps_plan", "past_plan", "nan_cmd_vel", "nan_wrench"])
+def test_a_bad_command_is_refused_naming_it(name, tmp_path):
+    result = run(name, tmp_path, offset=3 + len(name))
+    assert_no_garbage(result)
+    alarm = result["detected"]
+    assert alarm is not None and alarm["level"] == "ERROR", result
+    topic = {"huge_steps_plan": "footstep_plan", "past_plan": "footstep_plan",
+             "nan_cmd_vel": "cmd_vel", "nan_wrench": "external_wrench"}[name]
+    assert f"rejected {topic}" in alarm["message"]
+
+
+def test_a_huge_velocity_is_clamped_with_a_warning(tmp_path):
+    result = run("huge_cmd_vel", tmp_path, offset=20)
+    assert_no_garbage(result)
+    assert result["detected"]["level"] == "WARN"
+    assert "clamped" in result["detected"]["message"]
+
+
+def test_a_killed_sta_is_an_error_the_walk_goes_on_and_the_restarted_one_rejoins(tmp_path):
+    result = run("kill_sta", tmp_path, offset=21)
+    assert_no_garbage(result)
+    assert result["detected"]["level"] == "ERROR"
+    assert result["last_state_s"] == pytest.approx(4.0 - 0.01)
+    log = (tmp_path / "kill_sta" / "logs" / "restart" / "sta_node.log").read_text()
+    assert "Traceback" not in log
+
+
+def test_a_killed_gait_generator_stops_the_graph_safely_and_its_restart_refuses(tmp_path):
+    result = run("kill_gait_generator", tmp_path, robot="nao", offset=22)
+    assert_no_garbage(result)
+    assert result["detected"]["level"] == "ERROR"
+    assert result["last_state_s"] < 2.0  # stopped, not walking on without a controller
+    log = (tmp_path / "kill_gait_generator" / "logs" / "restart"
+           / "gait_generator_node.log").read_text()
+    assert "refusing to take over" in log
+    # the bridge held, then ramped the stiffness down
+    from ismpc_ros.bag import BagReader
+
+    messages = []
+    with BagReader(tmp_path / "kill_gait_generator" / "faults.mcap") as reader:
+        for record in reader.messages(["/diagnostics"]):
+            for status in record.message.status:
+                if status.name.endswith("nao_bridge_node"):
+                    messages.append(status.message)
+    assert any("stiffness ramps down" in m for m in messages), messages
+
+
+def test_a_finite_plan_landing_from_now_is_followed_and_ends_standing(tmp_path):
+    result = run("now_plan", tmp_path, offset=23)
+    assert_no_garbage(result)
+    assert result["last_state_s"] == pytest.approx(6.0 - 0.01)
+
+
+def test_the_table_names_every_fault_and_the_scanner_sees_nan():
+    assert not _finite_floats([1.0, float("nan")])
+    assert _finite_floats({"a": 1}.values())
+    fake = {"fault": "x", "description": "d", "detected": None, "cycles_lost": 0, "cycles": 3,
+            "nonfinite_messages": {}, "fell": None, "expected_stop": False,
+            "last_state_s": 1.0}
+    assert "| x (d) | not reported |" in format_table([fake])
+
+
+def test_analyze_counts_lost_cycles(tmp_path):
+    """A record with a state but no reference for one cycle loses that cycle."""
+    from nav_msgs.msg import Odometry
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from ismpc_ros.bag import BagWriter
+
+    path = tmp_path / "lost.mcap"
+    with BagWriter(path) as writer:
+        writer.add_topic("/com_state_raw", "nav_msgs/msg/Odometry")
+        writer.add_topic("/reference", "trajectory_msgs/msg/MultiDOFJointTrajectory")
+        for k in range(5):
+            state = Odometry()
+            state.header.stamp.nanosec = k * 10_000_000
+            writer.write("/com_state_raw", state, k + 1)
+            if k != 2:
+                reference = MultiDOFJointTrajectory()
+                reference.header.stamp.nanosec = k * 10_000_000
+                writer.write("/reference", reference, k + 1)
+    result = analyze(path, "hrp4", None)
+    assert result["cycles"] == 4 and result["cycles_lost"] == 1
