@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ismpc_ros.core.errors import IsmpcError, PlanError
+from ismpc_ros.core.errors import FieldError, PlanError
 
 #: largest magnitude accepted for a float read from a message, in SI units (m, m/s, N, rad)
 MAX_ABS_SI_VALUE = 1e6
@@ -36,26 +36,19 @@ def _shown(value: object) -> str:
     return text if len(text) <= _SHOWN_CHARS else text[:_SHOWN_CHARS - 3] + "..."
 
 
-class MessageError(IsmpcError, ValueError):
+class MessageError(FieldError):
     """A received message has a field the adapters cannot turn into core data.
 
-    Attributes:
-        field: the offending field, as its message type and path ('geometry_msgs/Twist linear').
-        value: its value (None when there is none to show, e.g. a truncated buffer).
-        reason: what is wrong with it.
-
+    ``field`` is the message type and path ('geometry_msgs/Twist linear'); ``value`` is None
+    when there is none to show (a truncated buffer).
     """
 
     _prefix = "message field "
 
-    def __init__(self, field: str, value: object, reason: str) -> None:
-        self.field = field
-        self.value = value
-        self.reason = reason
-        shown = "" if value is None else f" = {_shown(value)}"
-        # not super(): in a CdrError the next __init__ is PlanError's, which would rewrite the
-        # text as an 'invalid footstep plan' whatever the message
-        IsmpcError.__init__(self, f"{self._prefix}{field}{shown}: {reason}")
+    def describe(self) -> str:
+        """The error's text: the field, the value (shortened) and the reason."""
+        shown = "" if self.value is None else f" = {_shown(self.value)}"
+        return f"{self._prefix}{self.field}{shown}: {self.reason}"
 
 
 class CdrError(MessageError, PlanError):

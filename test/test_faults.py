@@ -15,7 +15,6 @@ import pytest
 from ismpc_ros.faults import FAULTS_BY_NAME, _finite_floats, analyze, format_table, run_fault
 
 
-
 def run(name: str, tmp_path, robot: str = "hrp4", offset: int = 0) -> dict:
     domain = 150 + (os.getpid() + offset) % 50
     return run_fault(FAULTS_BY_NAME[name], robot, tmp_path / name, domain)

@@ -94,7 +94,8 @@ def output_types():
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     from visualization_msgs.msg import MarkerArray
 
-    return {"planned_zmp": Path, "markers": MarkerArray,"candidate_timing": Path, "adapted_timing": Path, "footsteps": Path,
+    return {"planned_zmp": Path, "markers": MarkerArray, "candidate_timing": Path,
+            "adapted_timing": Path, "footsteps": Path,
             "reference": MultiDOFJointTrajectory, "com_state": Odometry, "clock": Clock,
             "feasibility_region": PolygonStamped, "joint_commands": JointState,
             "diagnostics": DiagnosticArray}

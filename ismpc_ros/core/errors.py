@@ -60,12 +60,12 @@ class KinematicsError(IsmpcError, ValueError):
         super().__init__(f"kinematics: {where}{reason}")
 
 
-class StateError(IsmpcError, ValueError):
-    """A measured or estimated state is unusable (non-finite, absurdly far or fast).
+class FieldError(IsmpcError, ValueError):
+    """A value is unusable: the root of the errors that name a field, its value and why.
 
     Attributes:
-        field: the offending input, e.g. 'com_position_in_world'.
-        value: its value.
+        field: the offending input or output, e.g. 'com_position_in_world'.
+        value: its value (None when there is none to show).
         reason: what is wrong with it.
 
     """
@@ -74,4 +74,18 @@ class StateError(IsmpcError, ValueError):
         self.field = field
         self.value = value
         self.reason = reason
-        super().__init__(f"state '{field}' = {value!r}: {reason}")
+        # not super(): in a subclass that is also a PlanError, PlanError's __init__ would come
+        # next and rewrite the text as an 'invalid footstep plan'
+        IsmpcError.__init__(self, self.describe())
+
+    def describe(self) -> str:
+        """The error's text."""
+        return f"{self.field} = {self.value!r}: {self.reason}"
+
+
+class StateError(FieldError):
+    """A measured or estimated state is unusable (non-finite, absurdly far or fast)."""
+
+    def describe(self) -> str:
+        """The error's text: ``state 'field' = value: reason``."""
+        return f"state '{self.field}' = {self.value!r}: {self.reason}"

@@ -10,28 +10,18 @@ from __future__ import annotations
 import numpy as np
 
 from .config import RobotConfig
-from .errors import IsmpcError
+from .errors import FieldError
 
 #: any horizontal speed in a reference beyond this is garbage [m/s] (the ZMP, a decision
 #: variable, may move fast; a foot or the CoM of a walking humanoid does not reach it)
 MAX_REFERENCE_SPEED_MPS = 50.0
 
 
-class OutputError(IsmpcError, ValueError):
+class OutputError(FieldError):
     """An output about to be published is non-finite or out of the robot's ranges.
 
-    Attributes:
-        field: which output (e.g. ``reference.l_sole``).
-        value: the offending value.
-        reason: what is wrong with it.
-
+    ``field`` names the output (e.g. ``reference.l_sole.position``).
     """
-
-    def __init__(self, field: str, value: object, reason: str) -> None:
-        self.field = field
-        self.value = value
-        self.reason = reason
-        super().__init__(f"{field} = {value!r}: {reason}")
 
 
 def reach_m(config: RobotConfig) -> float:
