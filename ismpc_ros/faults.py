@@ -128,6 +128,16 @@ class Injector:
         self.pub_wrench = node.create_publisher(WrenchStamped, "/external_wrench", LATCHED_QOS)
         self.pub_clock = node.create_publisher(Clock, "/clock", 10)
         node.create_subscription(Odometry, "/com_state_raw", self.on_state, CYCLE_QOS, raw=True)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        #: a restarted node has said it refuses to take over the running walk
+        self.refusal_seen = False
+        node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 50)
+
+    def on_diagnostics(self, msg: Any) -> None:
+        """Watch for a restarted node's refusal (the end of a stopped graph's run)."""
+        if any("refusing to take over" in status.message for status in msg.status):
+            self.refusal_seen = True
 
     def mark(self) -> None:
         """The fault is in: detection is counted from now."""
@@ -269,7 +279,8 @@ def run_fault(fault: Fault, robot: str, out_dir: Path, domain_id: int) -> dict[s
             settle(executor)
             procs.update(start_nodes(plant_run, domain_id, logs, ("lip_plant_node",), remaps))
             plant = procs["lip_plant_node"]
-            # a stopped graph is given 3 s of wall time after the injection to show it
+            # a stopped graph runs until the restarted node has refused to take over (at most
+            # 30 s after the injection), then 1 s more
             limit = started + 120.0
             last_discovery = 0.0
             while plant.poll() is None and time.monotonic() < limit:
@@ -279,7 +290,9 @@ def run_fault(fault: Fault, robot: str, out_dir: Path, domain_id: int) -> dict[s
                     recorder.discover()
                     last_discovery = time.monotonic()
                 if fault.stops_graph and injector.injected_wall_ns is not None:
-                    limit = min(limit, injector.injected_monotonic_s + 3.0)
+                    limit = min(limit, injector.injected_monotonic_s + 30.0)
+                    if injector.refusal_seen:
+                        limit = min(limit, time.monotonic() + 1.0)
             settle(executor)
             codes = stop_graph(procs)
         node.destroy_node()

@@ -26,24 +26,34 @@ def assert_no_garbage(result: dict) -> None:
     assert result["fell"] is None, result
 
 
-@pytest.mark.parametrize("name", ["nan_state", "absurd_state"])
-def test_a_bad_state_is_rejected_and_the_walk_goes_on(name, tmp_path):
-    result = run(name, tmp_path, offset=1 if name == "nan_state" else 2)
+def test_a_bad_state_is_rejected_and_the_walk_goes_on(tmp_path):
+    result = run("nan_state", tmp_path, offset=1)
     assert_no_garbage(result)
     assert result["detected"] is not None and result["detected"]["level"] == "ERROR"
     assert "com_state" in result["detected"]["message"]
     assert result["last_state_s"] == pytest.approx(3.0 - 0.01)
 
 
-@pytest.mark.parametrize("name", ["huge_steps_plan", "past_plan", "nan_cmd_vel", "nan_wrench"])
-def test_a_bad_command_is_refused_naming_it(name, tmp_path):
-    result = run(name, tmp_path, offset=3 + len(name))
+def test_a_bad_plan_is_refused_naming_it(tmp_path):
+    result = run("huge_steps_plan", tmp_path, offset=3)
     assert_no_garbage(result)
     alarm = result["detected"]
     assert alarm is not None and alarm["level"] == "ERROR", result
-    topic = {"huge_steps_plan": "footstep_plan", "past_plan": "footstep_plan",
-             "nan_cmd_vel": "cmd_vel", "nan_wrench": "external_wrench"}[name]
-    assert f"rejected {topic}" in alarm["message"]
+    assert "rejected footstep_plan" in alarm["message"]
+
+
+def test_a_withheld_state_is_a_stall_and_the_walk_resumes(tmp_path):
+    result = run("withheld_state", tmp_path, offset=4)
+    assert_no_garbage(result)
+    assert result["detected"]["level"] == "ERROR"
+    assert "stalled" in result["detected"]["message"]
+    assert result["last_state_s"] == pytest.approx(3.0 - 0.01)
+
+
+def test_a_clock_that_jumps_back_is_reported_and_harmless(tmp_path):
+    result = run("clock_jump_back", tmp_path, offset=5)
+    assert_no_garbage(result)
+    assert "clock jumped back" in result["detected"]["message"]
 
 
 def test_a_huge_velocity_is_clamped_with_a_warning(tmp_path):

@@ -239,6 +239,48 @@ def test_gait_generator_holds_on_bad_states_and_always_sends_footsteps(ros):
         node.destroy_node()
 
 
+def test_bad_plans_commands_and_pushes_are_refused_naming_them(ros):
+    """Past stamps, 100 m steps, NaN velocities and pushes: refused, the walk keeps its plan."""
+    from geometry_msgs.msg import Twist, WrenchStamped
+
+    from ismpc_ros.core.candidate_generator import CandidateFootstep
+    from ismpc_ros.nodes.footstep_plan_node import FootstepPlanNode
+    from ismpc_ros.nodes.lip_plant_node import LipPlantNode
+    from msg_adapters.plans import candidates_to_path
+
+    plan_node, plant = FootstepPlanNode(), LipPlantNode()
+    try:
+        half = 0.5 * plan_node.config.foot_separation_m
+        past = [CandidateFootstep(0.05 * j, half if j % 2 else -half, 1 if j % 2 else -1,
+                                  -1.0 + 0.1 * j, -0.95 + 0.1 * j) for j in range(1, 5)]
+        huge = [CandidateFootstep(100.0 * j, half if j % 2 else -half, 1 if j % 2 else -1,
+                                  0.5 * j + 0.5, 0.5 * j + 0.7) for j in range(1, 5)]
+        plan_node.schedule.window(0.0)
+        before = plan_node.schedule.upcoming
+        for steps in (past, huge):
+            plan_node.on_footstep_plan(candidates_to_path(steps))
+        assert plan_node.plan_errors == 2 and not plan_node.external_plan
+        assert plan_node.schedule.upcoming == before
+        twist = Twist()
+        twist.linear.x = math.nan
+        plan_node.on_cmd_vel(twist)
+        twist.linear.x = 1e6
+        plan_node.on_cmd_vel(twist)
+        assert plan_node.clamped_commands == 1
+        assert abs(plan_node.velocity.velocity_mps[0]) < 1.0
+        wrench = WrenchStamped()
+        wrench.wrench.force.x = math.nan
+        plant.on_wrench(wrench)
+        wrench.wrench.force.x = 1e9
+        plant.on_wrench(wrench)
+        assert plant.health.rejected == 2 and plant.force_at(10**12).tolist() == [0.0, 0.0]
+        assert plan_node.health.rejected == 3
+        assert plan_node.health.callback_errors == plant.health.callback_errors == 0
+    finally:
+        plan_node.destroy_node()
+        plant.destroy_node()
+
+
 def test_parameters_are_read_only_at_runtime(ros):
     from ismpc_ros.nodes.sta_node import StaNode
 
