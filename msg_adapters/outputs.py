@@ -156,16 +156,16 @@ def gait_markers(cycle_time_s: float, footsteps: Path, com: Sequence[float],
     return out
 
 
-def diagnostics(node_name: str, cycle_time_s: float, level_ok: bool, message: str,
+def diagnostics(node_name: str, t_s: float, level: bytes, message: str,
                 values: Mapping[str, object]) -> DiagnosticArray:
-    """A DiagnosticArray with one status for a node."""
+    """A DiagnosticArray with one status ``ismpc_ros: <node_name>`` stamped t_s [s].
+
+    level: DiagnosticStatus.OK, WARN or ERROR (the value of a node's condition).
+    """
     msg = DiagnosticArray()
-    msg.header.stamp = seconds_to_time(cycle_time_s)
-    status = DiagnosticStatus()
-    status.level = DiagnosticStatus.OK if level_ok else DiagnosticStatus.WARN
-    status.name = f"ismpc_ros: {node_name}"
-    status.hardware_id = "ismpc_ros"
-    status.message = message
+    msg.header.stamp = seconds_to_time(max(0.0, t_s))
+    status = DiagnosticStatus(level=level, name=f"ismpc_ros: {node_name}",
+                              hardware_id="ismpc_ros", message=message)
     status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
     msg.status = [status]
     return msg

@@ -24,30 +24,19 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
 
 from ismpc_ros.core.errors import IsmpcError
-from msg_adapters.stamps import seconds_to_time, serialized_stamp_ns
+from msg_adapters.outputs import diagnostics
+from msg_adapters.stamps import serialized_stamp_ns
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", DiagnosticStatus.STALE: "STALE"}
-
-
-def diagnostic_array(node_name: str, t_s: float, level: bytes, message: str,
-                     values: Mapping[str, object]) -> DiagnosticArray:
-    """A DiagnosticArray with one status ``ismpc_ros: <node_name>`` stamped t_s [s]."""
-    msg = DiagnosticArray()
-    msg.header.stamp = seconds_to_time(max(0.0, t_s))
-    status = DiagnosticStatus(level=level, name=f"ismpc_ros: {node_name}",
-                              hardware_id="ismpc_ros", message=message)
-    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
-    msg.status = [status]
-    return msg
 
 
 def warm_statistics() -> None:
@@ -189,7 +178,7 @@ class NodeHealth:
             merged["stalled_inputs"] = ",".join(sorted(self.watchdog.stalled)) or "none"
         merged.update(values or {})
         try:
-            self.pub.publish(diagnostic_array(self.name, t_s, level, message, merged))
+            self.pub.publish(diagnostics(self.name, t_s, level, message, merged))
         except Exception:  # noqa: BLE001 - the context may be shutting down
             pass
 
