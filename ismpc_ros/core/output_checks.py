@@ -71,3 +71,23 @@ def check_reference(config: RobotConfig, names: tuple[str, ...], positions: np.n
             raise OutputError(f"reference.{name}.velocity", v.tolist(),
                               f"faster than {MAX_REFERENCE_SPEED_MPS:g} m/s")
     raise OutputError("reference", positions.tolist(), "out of range")
+
+
+def check_footsteps(config: RobotConfig, footsteps_in_world: np.ndarray,
+                    support_position_in_world: np.ndarray) -> None:
+    """Check IS-MPC's chosen footsteps (F, 2) [m]: finite, footstep j within j reaches.
+
+    Raises:
+        OutputError: naming the footstep and its position.
+
+    """
+    chosen = np.asarray(footsteps_in_world, dtype=float).reshape(-1, 2)
+    offset = chosen - np.asarray(support_position_in_world, dtype=float)[:2]
+    limit = reach_m(config) * np.arange(1, len(chosen) + 1)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(chosen).all(axis=1) | ~(np.hypot(offset[:, 0], offset[:, 1]) <= limit)
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise OutputError(f"footsteps[{j + 1}]", chosen[j].tolist(),
+                          f"not finite or farther than {limit[j]:.3f} m from the support "
+                          "footstep")

@@ -31,7 +31,7 @@ from ismpc_ros.core.footsteps import LEFT, RIGHT
 from ismpc_ros.core.gait import GaitSchedule
 from ismpc_ros.core.gait_generator import GaitGenerator
 from ismpc_ros.core.lip import LipModel, divergent_component
-from ismpc_ros.core.output_checks import check_reference
+from ismpc_ros.core.output_checks import check_footsteps, check_reference
 from ismpc_ros.core.plan_checks import check_com_state
 from ismpc_ros.core.simulation import initial_state, standing_feet
 from msg_adapters.cdr import encode_path, restamp
@@ -255,16 +255,17 @@ class GaitGeneratorNode(Node):
         velocity = solution.zmp_velocity_mps
         next_state = self.lip.step(state, velocity, cfg.sampling_time_s)
         sample = self._sample(stamp_ns, state, next_state, velocity, feet_now)
+        chosen = solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)]
         try:
             support = plan.positions_in_world[1]
             check_reference(cfg, JOINTS, sample.positions_now, sample.velocities_now, support)
             check_reference(cfg, JOINTS, sample.positions_next, sample.velocities_next, support)
+            check_footsteps(cfg, chosen, support)
         except IsmpcError as exc:
             self.publish_hold(stamp_ns, plan, f"output refused ({exc})")
             return
         reference = reference_to_cdr(sample)
         self.pub_reference.publish(reference)
-        chosen = solution.footsteps_in_world[:max(solution.num_footsteps_in_horizon, 1)]
         footsteps = chosen_footsteps_to_cdr(plan, chosen, stamp_ns)
         self.pub_footsteps.publish(footsteps)
         self.last_outputs = (reference, footsteps)
