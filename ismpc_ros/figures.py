@@ -148,7 +148,7 @@ def figure_7(out: Path) -> Path:
     """Sect. V-B: the lateral push (0, 226.2) N at 3.2 s, IS-MPC + STA (d_z = 0.01 m) vs DCM.
 
     IS-MPC + STA runs twice: with the paper's v_z_max = 1.5 m/s, and with 2.5 m/s, the ZMP
-    transfer speed at which it recovers (README, 'What limits the lateral pushes').
+    transfer speed at which it recovers (doc/reproduction.md, 'What limits the lateral pushes').
     """
     from .controllers import run_controller, with_footprint
 

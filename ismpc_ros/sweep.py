@@ -202,7 +202,7 @@ SECTIONS: dict[str, dict[str, Any]] = {
 #: the ZMP speed of the second pass of `reproduce` [m/s]. The support-to-swing lateral pushes
 #: the paper withstands need a faster ZMP crossing after an early landing than its stated
 #: v_z_max = 1.5 m/s allows; 2.5 m/s is about the slowest for which every claim of Sect. V
-#: holds in our runs (README, "What limits the lateral pushes")
+#: holds in our runs (doc/reproduction.md, "What limits the lateral pushes")
 FAST_ZMP_MPS = 2.5
 
 #: the only controllers whose runs depend on v_z_max (QP-STA's double support eps_t)

@@ -26,7 +26,7 @@
     divergence_threshold_m: 0.5
     walk_velocity_mps: [0.1, 0.0]
     tail_preview_s: 3.0
-    sta_swing_time_bound: false  # LIP reproduction of Sect. V: see README, 'The swing-time bound'
+    sta_swing_time_bound: false  # LIP reproduction of Sect. V: see doc/reproduction.md, 'The swing-time bound'
     sta_adapt_next_step: true    # Sect. V-C: re-time the next step when QP-STA is infeasible
     qp_backend: daqp
     swing_profile: speed_bound   # at v_sw_max, then wait above the footstep (the paper's bound)

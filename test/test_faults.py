@@ -3,7 +3,7 @@
 Every run is a fresh multi-process graph in a domain of its own, paced at real time; the
 assertions are on what the record shows (alarms, lost cycles, non-finite values, how the walk
 ended), never on how many periods the detection took on this machine: that figure is the
-command's table, in the README.
+command's table, in doc/reliability.md.
 """
 
 from __future__ import annotations

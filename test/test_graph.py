@@ -117,7 +117,7 @@ def test_a_plan_from_an_external_publisher_is_followed(tmp_path):
                                        0.5 * j + config.double_support_duration_s))
     plan = candidates_to_path(steps)
     # STA off: the plan's timing is kept exactly (with STA, NAO's nominal walk shifts some
-    # steps by a few ms, see the README)
+    # steps by a few ms, see doc/reproduction.md)
     result, analysis = graph(tmp_path, robot="nao", duration_s=5.0, footstep_plan=plan,
                              sta=False)
     walked = landings(analysis["ticks"])[1:]  # after the initial support foot
