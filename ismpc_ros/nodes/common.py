@@ -40,9 +40,17 @@ NODE_PARAMETERS = frozenset({
     "stall_hold_s",
 })
 #: a stalled input the cycle can do without (STA's adapted timing) is waited for at least this
-#: many periods before the cycle goes on without it: the ERROR comes after watchdog_periods
-#: (2), the change of behaviour only when the input is clearly gone, not on a slow cycle
+#: many periods, and at least FALLBACK_MIN_S, before the cycle goes on without it: the ERROR
+#: comes after watchdog_periods (2), the change of behaviour only when the input is clearly
+#: gone, not when a loaded machine makes it late (a paced HRP-4 graph on two busy cores saw
+#: state -> reference latencies of 80 ms median, 490 ms max)
 FALLBACK_PERIODS = 10.0
+FALLBACK_MIN_S = 1.0
+
+
+def fallback_after_s(watchdog_periods: float, period_s: float) -> float:
+    """How long a stalled optional input is waited for before going on without it [s]."""
+    return max(max(watchdog_periods, FALLBACK_PERIODS) * period_s, FALLBACK_MIN_S)
 #: the robot whose parameters are the declared defaults
 DEFAULT_ROBOT = next(spec.default for spec in PARAM_SPECS if spec.name == "robot_name")
 

@@ -39,13 +39,13 @@ from msg_adapters.state import twist_to_velocity
 
 from .common import (
     CYCLE_QOS,
-    FALLBACK_PERIODS,
     LATCHED_QOS,
     CycleInputs,
     TimedPlanDecoder,
     declare_float_parameter,
     declare_parameter,
     declare_robot_config,
+    fallback_after_s,
     run,
 )
 from .health import ERROR, OK, WARN, NodeHealth
@@ -93,7 +93,7 @@ class FootstepPlanNode(Node):
         self.clamped_commands = 0
         watched = ("footsteps", "adapted_timing") if self.wait_adapted else ("footsteps",)
         #: a stalled adapted timing is waited for this long before cycles go on without it [s]
-        self.fallback_s = max(watchdog_periods, FALLBACK_PERIODS) * self.config.sampling_time_s
+        self.fallback_s = fallback_after_s(watchdog_periods, self.config.sampling_time_s)
         self.health.watch(watched, watchdog_periods, on_tick=self.process)
         self.warm_up()
 

@@ -48,12 +48,12 @@ from msg_adapters.state import cdr_to_com_state
 
 from .common import (
     CYCLE_QOS,
-    FALLBACK_PERIODS,
     CycleInputs,
     TimedPlanDecoder,
     declare_float_parameter,
     declare_parameter,
     declare_robot_config,
+    fallback_after_s,
     run,
 )
 from .health import ERROR, OK, NodeHealth
@@ -90,6 +90,7 @@ class GaitGeneratorNode(Node):
         self.failures = 0
         self.held = 0
         self.predicted_states = 0
+        self.candidate_cycles = 0  # cycles run on the candidate timing (STA gone)
         self.refused_join = False
         self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, "reference",
                                                    CYCLE_QOS)
@@ -109,7 +110,7 @@ class GaitGeneratorNode(Node):
         self.create_subscription(PolygonStamped, "feasibility_region", guard(self.on_region),
                                  CYCLE_QOS)
         #: a stalled adapted timing is waited for this long before the candidates stand in [s]
-        self.fallback_s = max(watchdog_periods, FALLBACK_PERIODS) * self.config.sampling_time_s
+        self.fallback_s = fallback_after_s(watchdog_periods, self.config.sampling_time_s)
         self.health.watch(("adapted_timing", "com_state"), watchdog_periods,
                           on_tick=self.process)
         self.warm_up()
@@ -201,6 +202,13 @@ class GaitGeneratorNode(Node):
         """Run every complete cycle newer than the last one."""
         watchdog = self.health.watchdog
         if watchdog is not None and watchdog.absent_for("adapted_timing", self.fallback_s):
+            if self.candidates:
+                self.candidate_cycles += len(self.candidates)
+                self.health.error(self.health.now_s(), "adapted_timing gone for more than "
+                                  f"{self.fallback_s:.2f} s: cycles run on the candidate timing "
+                                  "(no STA)", {"fault": "sta_gone",
+                                               "candidate_cycles": self.candidate_cycles},
+                                  key="sta_gone")
             for stamp, raw in list(self.candidates.items()):
                 self.inputs.fill_missing("plan", raw, stamp_ns=stamp)
         for stamp, got in self.inputs.complete():
@@ -285,7 +293,8 @@ class GaitGeneratorNode(Node):
                                     "qp_solve_us": round(solution.solve_time_s * 1e6, 1),
                                     "footsteps_in_horizon": solution.num_footsteps_in_horizon,
                                     "held_references": self.held,
-                                    "predicted_states": self.predicted_states})
+                                    "predicted_states": self.predicted_states,
+                                    "candidate_cycles": self.candidate_cycles})
 
     def _sample(self, stamp_ns, state, next_state, velocity, feet_now) -> ReferenceSample:
         z = self.config.com_height_m
