@@ -15,7 +15,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ismpc_ros.core.config import PARAM_SPECS, RobotConfig, config_from_mapping
 from ismpc_ros.core.errors import ConfigError
-from msg_adapters.stamps import serialized_stamp_ns
 
 #: the QoS of every per-cycle topic: nothing may be lost, a burst of cycles is buffered
 CYCLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
@@ -257,7 +256,6 @@ class TimedPlanDecoder:
         self._key: bytes | None = None
         self._plan = None
 
-    stamp_ns = staticmethod(serialized_stamp_ns)
 
     def decode(self, data: bytes):
         """The FootstepPlan of a serialized timed plan (the cached one when unchanged).
