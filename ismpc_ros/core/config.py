@@ -97,6 +97,16 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         length=2,
     ),
     ParamSpec(
+        "max_step_yaw_rad",
+        float,
+        0.3,
+        "per-step rotation limit |theta_j - theta_{j-1}| of the footstep orientations, "
+        "planned before IS-MPC from the commanded yaw rate (a yaw rate is clamped to it over "
+        "T_s); an external plan's footsteps must keep within it [rad]",
+        0.0,
+        1.0,
+    ),
+    ParamSpec(
         "tail_preview_s",
         float,
         3.0,
@@ -160,6 +170,7 @@ class RobotConfig:
     swing_height_m: float
     divergence_threshold_m: float
     walk_velocity_mps: tuple[float, float]
+    max_step_yaw_rad: float
     tail_preview_s: float
     sta_swing_time_bound: bool
     qp_backend: str

@@ -1,9 +1,15 @@
 """Footstep plans: realized footsteps j = -1, 0 and candidate footsteps j = 1..N with timing.
 
-Each footstep j carries its position in the world frame (x, y), its side (+1 left, -1 right), its
+Each footstep j carries its position in the world frame (x, y), its orientation theta_j (yaw
+about the world z axis, 0 when the plan gives none), its side (+1 left, -1 right), its
 timestamp t_s^j (touch-down, start of double support) and the end of the double support of the
 step it starts, t_s^j + T_ds^j. Step j lasts from t_s^j to t_s^{j+1}. During the double support
-of step j the ZMP region slides from footstep j-1 to footstep j (eq. (1) of the paper).
+of step j the ZMP region slides from footstep j-1 to footstep j (eq. (1) of the paper); with
+yaw, the region is the set of points (1 - sigma) (p^{j-1} + R_{j-1} u) + sigma (p^j + R_j u), u
+in the footprint box (doc/turning.md).
+
+A plan whose footsteps all have zero yaw is a straight plan: every controller then runs the
+paper's per-axis formulation unchanged (bit for bit).
 
 A finite plan ends standing: its last row may be a *standing footstep*, on the same side as the
 footstep before it (the only place where sides do not alternate). It is no step: it sits at the
@@ -13,6 +19,7 @@ IS-MPC holds it fixed (it is not a decision variable) and the feasibility region
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +44,8 @@ class FootstepPlan:
         sides: shape (N + 2,), +1 left, -1 right.
         landing_times_s: shape (N + 2,), timestamps t_s^j [s], strictly increasing.
         ds_end_times_s: shape (N + 2,), end of double support t_s^j + T_ds^j [s].
+        yaws_in_world_rad: shape (N + 2,), orientation theta_j of each footstep about the
+            world z axis [rad]; None for a straight plan (every yaw 0).
 
     """
 
@@ -44,6 +53,20 @@ class FootstepPlan:
     sides: np.ndarray
     landing_times_s: np.ndarray
     ds_end_times_s: np.ndarray
+    yaws_in_world_rad: np.ndarray | None = None
+
+    @property
+    def yaws_rad(self) -> np.ndarray:
+        """theta_j of every footstep, shape (N + 2,) [rad] (zeros for a straight plan)."""
+        if self.yaws_in_world_rad is None:
+            return np.zeros(self.landing_times_s.shape[0])
+        return self.yaws_in_world_rad
+
+    @property
+    def has_yaw(self) -> bool:
+        """True when some footstep's yaw is not zero (the plan turns or is turned)."""
+        yaws = self.yaws_in_world_rad
+        return yaws is not None and bool(np.any(yaws != 0.0))
 
     @property
     def num_candidates(self) -> int:
@@ -94,8 +117,16 @@ class FootstepPlan:
             self.positions_in_world.shape != (n, 2)
             or self.sides.shape != (n,)
             or (self.ds_end_times_s.shape != (n,))
+            or (self.yaws_in_world_rad is not None and self.yaws_in_world_rad.shape != (n,))
         ):
-            raise PlanError("positions, sides and times must describe the same footsteps")
+            raise PlanError("positions, yaws, sides and times must describe the same footsteps")
+        if self.yaws_in_world_rad is not None:
+            bad = np.flatnonzero(~np.isfinite(self.yaws_in_world_rad))
+            if bad.size:
+                raise PlanError(
+                    f"yaw {float(self.yaws_in_world_rad[bad[0]])!r} rad is not finite",
+                    int(bad[0]) - 1,
+                )
         landing, ds_end = self.landing_times_s, self.ds_end_times_s
         sides = self.sides
         if (
@@ -156,7 +187,9 @@ class FootstepPlan:
             later = landing[2] + duration - landing[3]
             landing[3:] += later
             ds_end[3:] += later
-        return FootstepPlan(self.positions_in_world, self.sides, landing, ds_end)
+        return FootstepPlan(
+            self.positions_in_world, self.sides, landing, ds_end, self.yaws_in_world_rad
+        )
 
     def is_double_support(self, t_s: float) -> bool:
         """True when t_s lies in the double support of the current step j = 0."""
@@ -202,8 +235,9 @@ def make_plan(
     sides: np.ndarray | list,
     landing_times_s: np.ndarray | list,
     ds_end_times_s: np.ndarray | list,
+    yaws_in_world_rad: np.ndarray | list | None = None,
 ) -> FootstepPlan:
-    """Build and validate a plan from array-likes (rows j = -1, 0, 1, ...)."""
+    """Build and validate a plan from array-likes (rows j = -1, 0, 1, ...); yaws [rad]."""
     try:
         raw_sides = np.asarray(sides, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -220,7 +254,23 @@ def make_plan(
             sides=raw_sides.astype(int),
             landing_times_s=np.asarray(landing_times_s, dtype=float),
             ds_end_times_s=np.asarray(ds_end_times_s, dtype=float),
+            yaws_in_world_rad=(
+                None
+                if yaws_in_world_rad is None
+                else np.asarray(yaws_in_world_rad, dtype=float).reshape(-1)
+            ),
         )
     except (TypeError, ValueError) as exc:
         raise PlanError(f"cannot read the plan as numbers: {exc}") from None
     return plan.validate()
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """The angle in [-pi, pi) [rad]."""
+    return (float(angle_rad) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def rotation(yaw_rad: float) -> np.ndarray:
+    """R(theta), the 2 x 2 rotation of a yaw [rad]: a footstep's frame in the world."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, -s], [s, c]])

@@ -10,12 +10,14 @@ Without a candidate generator the schedule follows a finite (external) plan, and
 standing. As soon as the window would reach past the plan's last footstep (t + T_c + preview),
 the schedule appends
 
-- a closing footstep beside the last one, at the nominal separation ell on the other side,
-  one single support T_ss after the last double support (unless the last two footsteps are
-  already side by side, within SIDE_BY_SIDE_TOLERANCE_M);
-- then the standing footstep: the midpoint of the two feet, on the side of the footstep before
-  it (footsteps.py), whose ramp of T_ds, starting when the last double support ends, slides the
-  ZMP region to the midpoint, where it stays. No foot swings toward it.
+- a closing footstep beside the last one, at the nominal separation ell on the other side in
+  the last footstep's frame and parallel to it, one single support T_ss after the last double
+  support (unless the last two footsteps are already side by side, within
+  SIDE_BY_SIDE_TOLERANCE_M and SIDE_BY_SIDE_TOLERANCE_RAD);
+- then the standing footstep: the midpoint of the two feet, oriented midway between them, on
+  the side of the footstep before it (footsteps.py), whose ramp of T_ds, starting when the last
+  double support ends, slides the ZMP region to the midpoint, where it stays. No foot swings
+  toward it.
 
 Their positions follow the realized footsteps: when a footstep lands, the closing footstep is
 placed beside it and the standing footstep midway between the feet. The window then always holds
@@ -34,13 +36,15 @@ import numpy as np
 from .candidate_generator import CandidateFootstep, VelocityFootstepGenerator
 from .config import RobotConfig
 from .errors import PlanError
-from .footsteps import RIGHT, FootstepPlan, side_name
+from .footsteps import RIGHT, FootstepPlan, side_name, wrap_angle
 
 #: landing happens at the first tick not earlier than the timestamp minus this [s]
 LANDING_TOLERANCE_S = 1e-9
 #: a finite plan's last two footsteps are side by side (no closing step) when the last one is
 #: within this distance, on each axis, of the nominal placement beside the one before [m]
 SIDE_BY_SIDE_TOLERANCE_M = 5e-3
+#: ... and within this yaw of it [rad]
+SIDE_BY_SIDE_TOLERANCE_RAD = 1e-2
 
 
 @dataclass(frozen=True)
@@ -75,18 +79,42 @@ def side_by_side(
 ) -> bool:
     """True when `footstep` is beside `before`: other side, |dx|, |dy - s ell| within tolerance.
 
-    y points left: a left footstep (s = +1) is beside a right one at y + ell.
+    y points left: a left footstep (s = +1) is beside a right one at y + ell, in the frame of
+    `before` (and with its yaw, within SIDE_BY_SIDE_TOLERANCE_RAD).
     """
+    dx, dy = footstep.x_m - before.x_m, footstep.y_m - before.y_m
+    if before.yaw_rad != 0.0 or footstep.yaw_rad != 0.0:  # in the frame of `before`
+        c, s = math.cos(before.yaw_rad), math.sin(before.yaw_rad)
+        dx, dy = c * dx + s * dy, c * dy - s * dx
+        if abs(wrap_angle(footstep.yaw_rad - before.yaw_rad)) > SIDE_BY_SIDE_TOLERANCE_RAD:
+            return False
     return (
         footstep.side == -before.side
-        and abs(footstep.x_m - before.x_m) <= SIDE_BY_SIDE_TOLERANCE_M
-        and abs(footstep.y_m - before.y_m - footstep.side * config.foot_separation_m)
-        <= SIDE_BY_SIDE_TOLERANCE_M
+        and abs(dx) <= SIDE_BY_SIDE_TOLERANCE_M
+        and abs(dy - footstep.side * config.foot_separation_m) <= SIDE_BY_SIDE_TOLERANCE_M
     )
 
 
+def beside(config: RobotConfig, footstep: CandidateFootstep, side: int) -> tuple[float, float]:
+    """(x, y) [m] of the nominal footstep on `side` beside `footstep`, in its frame: ell apart."""
+    ell = side * config.foot_separation_m
+    if footstep.yaw_rad == 0.0:
+        return footstep.x_m, footstep.y_m + ell
+    yaw = footstep.yaw_rad
+    return footstep.x_m - math.sin(yaw) * ell, footstep.y_m + math.cos(yaw) * ell
+
+
+def mean_yaw(a_rad: float, b_rad: float) -> float:
+    """The orientation midway between two yaws [rad] (along the shorter way)."""
+    if a_rad == b_rad:
+        return a_rad
+    return a_rad + 0.5 * wrap_angle(b_rad - a_rad)
+
+
 def _finite_footstep(fs: CandidateFootstep) -> bool:
-    return all(math.isfinite(v) for v in (fs.x_m, fs.y_m, fs.landing_time_s, fs.ds_end_time_s))
+    return all(
+        math.isfinite(v) for v in (fs.x_m, fs.y_m, fs.landing_time_s, fs.ds_end_time_s, fs.yaw_rad)
+    )
 
 
 class GaitSchedule:
@@ -284,10 +312,16 @@ class GaitSchedule:
         beside it.
         """
         cfg = self._config
-        standing, beside = self.support, self.previous
+        standing, foot = self.support, self.previous
         feet = {
-            beside.side: (beside.x_m, beside.y_m),
-            -beside.side: (2.0 * standing.x_m - beside.x_m, 2.0 * standing.y_m - beside.y_m),
+            foot.side: (foot.x_m, foot.y_m, foot.yaw_rad),
+            -foot.side: (
+                2.0 * standing.x_m - foot.x_m,
+                2.0 * standing.y_m - foot.y_m,
+                standing.yaw_rad + wrap_angle(standing.yaw_rad - foot.yaw_rad)
+                if standing.yaw_rad != foot.yaw_rad
+                else foot.yaw_rad,
+            ),
         }
         start = max(first.landing_time_s - cfg.step_duration_s, standing.ds_end_time_s)
         if not first.landing_time_s > start:
@@ -296,13 +330,14 @@ class GaitSchedule:
                 f"standing double support ends ({standing.ds_end_time_s:.6f} s)",
                 index,
             )
-        x, y = feet[-first.side]
+        x, y, yaw = feet[-first.side]
         support = CandidateFootstep(
             x,
             y,
             -first.side,
             start,
             start + cfg.double_support_ratio * (first.landing_time_s - start),
+            yaw,
         )
         previous = replace(standing, side=first.side)
         return previous, support, start
@@ -344,11 +379,11 @@ class GaitSchedule:
         if not side_by_side(cfg, before, last):
             landing = max(last.ds_end_time_s, now_s) + cfg.single_support_duration_s
             closing = CandidateFootstep(
-                last.x_m,
-                last.y_m - last.side * cfg.foot_separation_m,
+                *beside(cfg, last, -last.side),
                 -last.side,
                 landing,
                 landing + cfg.double_support_duration_s,
+                last.yaw_rad,
             )
             self._upcoming.append(closing)
             before, last = last, closing
@@ -361,6 +396,7 @@ class GaitSchedule:
                 last.side,
                 landing,
                 landing + cfg.double_support_duration_s,
+                mean_yaw(before.yaw_rad, last.yaw_rad),
             )
         )
         self._generated += added + 1
@@ -371,17 +407,20 @@ class GaitSchedule:
         if not self._generated:
             return
         chain = [self.previous, self.support, *self._upcoming]
-        ell = self._config.foot_separation_m
         first = len(chain) - self._generated
         for i in range(max(first, 2), len(chain)):
             fs, before = chain[i], chain[i - 1]
             if fs.side == before.side:  # standing: the midpoint of the two feet
                 other = chain[i - 2]
                 chain[i] = replace(
-                    fs, x_m=0.5 * (before.x_m + other.x_m), y_m=0.5 * (before.y_m + other.y_m)
+                    fs,
+                    x_m=0.5 * (before.x_m + other.x_m),
+                    y_m=0.5 * (before.y_m + other.y_m),
+                    yaw_rad=mean_yaw(other.yaw_rad, before.yaw_rad),
                 )
-            else:  # closing: beside the footstep before it
-                chain[i] = replace(fs, x_m=before.x_m, y_m=before.y_m + fs.side * ell)
+            else:  # closing: beside the footstep before it, parallel to it
+                x, y = beside(self._config, before, fs.side)
+                chain[i] = replace(fs, x_m=x, y_m=y, yaw_rad=before.yaw_rad)
         self._upcoming = chain[2:]
 
     def window(self, t_s: float) -> FootstepPlan:
@@ -397,17 +436,17 @@ class GaitSchedule:
         return self._plan
 
     def _make_plan(self) -> FootstepPlan:
+        footsteps = (self.previous, self.support, *self._upcoming)
         table = np.array(
-            [
-                (fs.x_m, fs.y_m, fs.side, fs.landing_time_s, fs.ds_end_time_s)
-                for fs in (self.previous, self.support, *self._upcoming)
-            ]
+            [(fs.x_m, fs.y_m, fs.side, fs.landing_time_s, fs.ds_end_time_s) for fs in footsteps]
         )
+        yaws = [fs.yaw_rad for fs in footsteps]
         return FootstepPlan(
             positions_in_world=table[:, :2],
             sides=table[:, 2].astype(int),
             landing_times_s=table[:, 3],
             ds_end_times_s=table[:, 4],
+            yaws_in_world_rad=np.array(yaws) if any(y != 0.0 for y in yaws) else None,
         )
 
     # --- events -------------------------------------------------------------------------------

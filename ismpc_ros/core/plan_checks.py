@@ -6,8 +6,10 @@ whole with a reason that names the offending field and value, instead of failing
 solver or in a message that no node can decode. The rules follow what the controllers assume:
 
 - footstep positions obey the kinematic constraint (3) of IS-MPC between consecutive
-  footsteps, as ismpc.py states it (y points left, s_j = +1 for a left footstep):
-  |x^j - x^{j-1}| <= d_a,x / 2 and |y^j - y^{j-1} - s_j ell| <= d_a,y / 2;
+  footsteps, as ismpc.py states it (y points left, s_j = +1 for a left footstep), in the frame
+  of footstep j-1 ((dx, dy) = R(theta_{j-1})^T (p^j - p^{j-1})):
+  |dx| <= d_a,x / 2 and |dy - s_j ell| <= d_a,y / 2;
+- footstep orientations turn by at most max_step_yaw_rad from one footstep to the next;
 - steps last within [T_s_min, T_s_max], the limits of STA;
 - a plan follows the schedule as GaitSchedule.merge() makes it (restated footsteps skipped,
   the current target kept or re-targeted, sides alternating, double supports within steps).
@@ -20,10 +22,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .candidate_generator import CandidateFootstep
+from .candidate_generator import CandidateFootstep, twist_displacement, yaw_step
 from .config import RobotConfig
 from .errors import PlanError, StateError
-from .footsteps import LEFT, RIGHT, side_name
+from .footsteps import LEFT, RIGHT, side_name, wrap_angle
 from .gait import GaitSchedule
 
 #: tolerance of the kinematic limits [m] (rounding of positions that sit on the limit)
@@ -36,7 +38,10 @@ ABSURD_COM_DISTANCE_FACTOR = 4.0
 #: walking speed of the robots here, yet far below what a corrupted message looks like
 MAX_COM_SPEED_MPS = 10.0
 
-_FIELDS = ("x_m", "y_m", "landing_time_s", "ds_end_time_s")
+#: tolerance of the per-step rotation limit [rad]
+YAW_TOLERANCE_RAD = 1e-6
+
+_FIELDS = ("x_m", "y_m", "landing_time_s", "ds_end_time_s", "yaw_rad")
 
 
 def check_plan_against_window(
@@ -69,7 +74,8 @@ def check_plan_against_window(
        toward the support foot (IS-MPC is infeasible at once otherwise when the CoM rests
        toward the swing foot);
     6. end a step of [T_s_min, T_s_max] after the candidate before it;
-    7. obey the kinematic limits relative to the footstep before it.
+    7. turn by at most max_step_yaw_rad from the footstep before it;
+    8. obey the kinematic limits relative to the footstep before it, in its frame.
 
     Raises:
         PlanError: naming the footstep (its index in `footsteps`), the field and the value.
@@ -182,12 +188,25 @@ def check_plan_against_window(
 
     half_x, half_y = 0.5 * config.admissible_x_m, 0.5 * config.admissible_y_m
     ell = config.foot_separation_m
+    yaw_limit = config.max_step_yaw_rad
     for k, i in enumerate(merged.indices):
         j = first_new + k
         fs = candidates[j]
         before = candidates[j - 1] if j > 0 else support
+        turn = wrap_angle(fs.yaw_rad - before.yaw_rad)
+        if abs(turn) > yaw_limit + YAW_TOLERANCE_RAD:
+            raise PlanError(
+                f"yaw_rad = {fs.yaw_rad:.6g} rad turns by {turn:.6g} rad from the footstep "
+                f"before it, beyond max_step_yaw_rad = {yaw_limit:g} rad",
+                i,
+            )
         dx = fs.x_m - before.x_m
-        dy = fs.y_m - before.y_m - fs.side * ell
+        dy = fs.y_m - before.y_m
+        if before.yaw_rad != 0.0:  # in the frame of the footstep before it
+            c, s = math.cos(before.yaw_rad), math.sin(before.yaw_rad)
+            dx, dy = c * dx + s * dy, c * dy - s * dx
+        lateral = dy
+        dy -= fs.side * ell
         if abs(dx) > half_x + KINEMATIC_TOLERANCE_M:
             raise PlanError(
                 f"x_m = {fs.x_m:.6g} m: a step of dx = {dx:.6g} m from the "
@@ -197,7 +216,7 @@ def check_plan_against_window(
         if abs(dy) > half_y + KINEMATIC_TOLERANCE_M:
             raise PlanError(
                 f"y_m = {fs.y_m:.6g} m: a {side_name(fs.side)} step of dy = "
-                f"{fs.y_m - before.y_m:.6g} m from the footstep before it, off the "
+                f"{lateral:.6g} m from the footstep before it, off the "
                 f"nominal {fs.side * ell:g} m by {dy:.6g} m, beyond +-d_a,y / 2 = "
                 f"{half_y:g} m",
                 i,
@@ -246,6 +265,60 @@ def clamp_velocity(
     vx_max, vy_max = _velocity_limits_mps(config)
     clamped = (min(max(vx, -vx_max), vx_max), min(max(vy, -vy_max), vy_max))
     return clamped, clamped != (vx, vy)
+
+
+def clamp_command(
+    config: RobotConfig, velocity_mps: tuple[float, float], yaw_rate_rad_s: float
+) -> tuple[tuple[float, float], float, bool]:
+    """Clamp a twist in the robot's base frame, (vx, vy) [m/s] and omega [rad/s], to the limits.
+
+    The yaw rate first: |omega| <= max_step_yaw_rad / T_s (the per-step rotation limit). Without
+    rotation the velocity is clamped as clamp_velocity does. With it, the generator's step in
+    the frame of the footstep it starts from is (VelocityFootstepGenerator, doc/turning.md)
+
+        w + h (-sin dtheta, 1 + cos dtheta),   w = E(dtheta) v T_s,  h = s_j ell / 2,
+
+    so the kinematic constraint (3) holds on both sides iff |w_x| <= d_a,x / 2 - ell / 2
+    |sin dtheta| and |w_y| <= d_a,y / 2 - ell / 2 (1 - cos dtheta): w is clamped to those
+    (never below 0) and v = E^-1 w / T_s.
+
+    Returns:
+        ((vx, vy) [m/s], omega [rad/s], True when a component was changed).
+
+    Raises:
+        PlanError: a component is not a finite number.
+
+    """
+    try:
+        wz = float(yaw_rate_rad_s)
+    except (TypeError, ValueError) as exc:
+        raise PlanError(f"yaw rate command {yaw_rate_rad_s!r} is not a number: {exc}") from None
+    if not math.isfinite(wz):
+        raise PlanError(f"yaw rate command omega = {wz!r} rad/s is not finite")
+    step_s = config.step_duration_s
+    d_yaw = yaw_step(config, wz)
+    clamped_wz = d_yaw / step_s if d_yaw != wz * step_s else wz
+    if clamped_wz == 0.0:
+        velocity, changed = clamp_velocity(config, velocity_mps)
+        return velocity, clamped_wz, changed or clamped_wz != wz
+    try:
+        vx, vy = (float(v) for v in velocity_mps)
+    except (TypeError, ValueError) as exc:
+        raise PlanError(f"velocity command {velocity_mps!r} is not two numbers: {exc}") from None
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        raise PlanError(f"velocity command (vx, vy) = ({vx!r}, {vy!r}) m/s is not finite")
+    half_ell = 0.5 * config.foot_separation_m
+    limit_x = max(0.5 * config.admissible_x_m - half_ell * abs(math.sin(d_yaw)), 0.0)
+    limit_y = max(0.5 * config.admissible_y_m - half_ell * (1.0 - math.cos(d_yaw)), 0.0)
+    wx, wy = twist_displacement((vx, vy), d_yaw, step_s)
+    cx, cy = min(max(wx, -limit_x), limit_x), min(max(wy, -limit_y), limit_y)
+    if (cx, cy) == (wx, wy):
+        return (vx, vy), clamped_wz, clamped_wz != wz
+    # E = [[a, -b], [b, a]] T_s: E^-1 w from E applied to the unit vectors
+    a, b = twist_displacement((1.0, 0.0), d_yaw, 1.0)
+    norm = a * a + b * b
+    velocity = ((a * cx + b * cy) / (norm * step_s), (a * cy - b * cx) / (norm * step_s))
+    return velocity, clamped_wz, True
 
 
 def check_com_state(

@@ -190,9 +190,11 @@ class ClosedLoop:
     timing adapter (sta_node), the gait generator (gait_generator_node) and the plant
     (lip_plant_node), in the order of one control cycle.
 
-    With `footstep_plan` (footsteps j = 1.. after the standing start) the walk follows that
-    finite plan instead of the velocity command, and ends standing (see gait.py);
-    follow_plan() hands a plan over later, as the footstep_plan_node does.
+    The velocity command (vx, vy) [m/s] and yaw_rate_rad_s [rad/s] are a twist in the robot's
+    base frame (candidate_generator.py). With `footstep_plan` (footsteps j = 1.. after the
+    standing start, each with its yaw) the walk follows that finite plan instead of the
+    command, and ends standing (see gait.py); follow_plan() hands a plan over later, as the
+    footstep_plan_node does.
     """
 
     def __init__(
@@ -203,10 +205,11 @@ class ClosedLoop:
         backend: str | None = None,
         first_support_side: int = RIGHT,
         footstep_plan: Sequence[CandidateFootstep] | None = None,
+        yaw_rate_rad_s: float = 0.0,
     ) -> None:
         self.config = config
         self.lip = LipModel(config.eta, config.mass_kg)
-        self.generator = VelocityFootstepGenerator(config, velocity_mps)
+        self.generator = VelocityFootstepGenerator(config, velocity_mps, yaw_rate_rad_s)
         self.schedule = GaitSchedule.standing_start(
             config, self.generator, first_support_side=first_support_side
         )
@@ -218,7 +221,7 @@ class ClosedLoop:
         self.touchdowns = TouchdownTracker()
         self.tick = 0
         if footstep_plan is None:
-            self.state = initial_state(config, velocity_mps, first_support_side)
+            self.state = initial_state(config, velocity_mps, first_support_side, yaw_rate_rad_s)
         else:
             self.follow_plan(footstep_plan, keep_next=False)
             self.state = feasible_start(config, self.schedule.window(0.0))
@@ -339,6 +342,7 @@ def initial_state(
     config: RobotConfig,
     velocity_mps: tuple[float, float] | None = None,
     first_support_side: int = RIGHT,
+    yaw_rate_rad_s: float = 0.0,
 ) -> np.ndarray:
     """LIP state (2, 3) a walk from rest starts in: feasible_start on the standing plan.
 
@@ -347,7 +351,7 @@ def initial_state(
     """
     schedule = GaitSchedule.standing_start(
         config,
-        VelocityFootstepGenerator(config, velocity_mps),
+        VelocityFootstepGenerator(config, velocity_mps, yaw_rate_rad_s),
         first_support_side=first_support_side,
     )
     return feasible_start(config, schedule.window(0.0))
@@ -395,6 +399,8 @@ def tick_record(
         "support_footstep": plan.positions_in_world[1].tolist(),
         "support_side": int(plan.sides[1]),
         "support_ramp_s": [float(plan.landing_times_s[1]), float(plan.ds_end_times_s[1])],
+        # theta_j [rad] of footsteps j = -1, 0 and of the candidates, in that order
+        "footstep_yaws": plan.yaws_rad.tolist(),
         "candidates": [
             [float(p[0]), float(p[1]), int(s), float(ts), float(te)]
             for p, s, ts, te in zip(
@@ -447,14 +453,22 @@ def simulate(
     settings: dict[str, Any] | None = None,
     first_support_side: int = RIGHT,
     footstep_plan: Sequence[CandidateFootstep] | None = None,
+    yaw_rate_rad_s: float = 0.0,
 ) -> SimulationResult:
     """Walk for duration_s [s]; stop at the first failure.
 
-    The walk follows the velocity command or, when given, the finite footstep_plan.
+    The walk follows the twist command in the robot's base frame (velocity_mps [m/s],
+    yaw_rate_rad_s [rad/s]) or, when given, the finite footstep_plan.
     """
     check_duration(duration_s)
     loop = ClosedLoop(
-        config, velocity_mps, timing_adapter, backend, first_support_side, footstep_plan
+        config,
+        velocity_mps,
+        timing_adapter,
+        backend,
+        first_support_side,
+        footstep_plan,
+        yaw_rate_rad_s,
     )
     result = SimulationResult(config=config, ticks=[], settings=dict(settings or {}))
     return run_until_failure(loop, push, duration_s, result)

@@ -25,6 +25,7 @@
     swing_height_m: 0.05
     divergence_threshold_m: 0.5
     walk_velocity_mps: [0.1, 0.0]
+    max_step_yaw_rad: 0.3        # per-step rotation limit, about 17 deg per step (not in the paper)
     tail_preview_s: 3.0
     sta_swing_time_bound: false  # LIP reproduction of Sect. V: see doc/reproduction.md, 'The swing-time bound'
     sta_adapt_next_step: true    # Sect. V-C: re-time the next step when QP-STA is infeasible

@@ -25,6 +25,7 @@
     swing_height_m: 0.02
     divergence_threshold_m: 0.2
     walk_velocity_mps: [0.1, 0.0]
+    max_step_yaw_rad: 0.35        # per-step rotation limit, about 20 deg per step (not in the paper)
     tail_preview_s: 1.5
     sta_swing_time_bound: true  # the robot's swing foot is bounded by v_sw_max
     sta_adapt_next_step: true    # Sect. V-C: re-time the next step when QP-STA is infeasible
