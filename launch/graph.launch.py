@@ -86,9 +86,17 @@ def _launch_nodes(context):
     robot = arg("robot")
     params = PathJoinSubstitution([FindPackageShare("ismpc_ros"), "params", f"{robot}.yaml"])
     common = [params, {"use_sim_time": arg("use_sim_time").lower() == "true"}]
+    bridge = {"urdf_path": arg("urdf_path")}
+    if arg("use_sim_time").lower() != "true":
+        # a robot's clock: the reference of t_k comes after t_k, on a loaded PC now and then
+        # several periods late; the bridge follows the latest one's preview meanwhile
+        from ismpc_ros.robots import load_robot
+        from ismpc_ros.tools.graph import bridge_extrapolate_s
+
+        bridge["extrapolate_s"] = bridge_extrapolate_s(load_robot(robot).sampling_time_s)
     per_node = {
         "sta_node": [{"sta_enabled": arg("sta_enabled").lower() == "true"}],
-        get_robot(robot).bridge_node or "": [{"urdf_path": arg("urdf_path")}],
+        get_robot(robot).bridge_node or "": [bridge],
         get_robot(robot).state_estimator_node or "": [{"urdf_path": arg("urdf_path")}],
     }
     names = graph_nodes(

@@ -1,8 +1,11 @@
 """Gait references (CoM, ZMP, feet) as trajectory_msgs/MultiDOFJointTrajectory.
 
 Joints ``com``, ``zmp``, ``l_sole``, ``r_sole``; two points, at t_k (time_from_start 0) and at
-t_{k+1} (time_from_start delta). Translations are positions in the world frame, velocities the
-linear velocities; the ZMP velocity is the IS-MPC input held over [t_k, t_{k+1}).
+t_{k+1} (time_from_start delta), then optionally the preview: the controller's plan at t_{k+2},
+t_{k+3}, .. (time_from_start 2 delta, 3 delta, ..; core/reference_preview.py), which a consumer
+follows only when the next reference is late. Translations are positions in the world frame,
+velocities the linear velocities; the ZMP velocity is the IS-MPC input held over
+[t_k, t_{k+1}) (and, in the preview, over each following period).
 """
 
 from __future__ import annotations
@@ -20,11 +23,16 @@ from .errors import CdrError, MessageError, check_array, check_stamp_ns
 from .stamps import checked_time_ns, seconds_to_ns, seconds_to_time
 
 JOINTS = ("com", "zmp", "l_sole", "r_sole")
+#: the most points a reference may have: t_k, t_{k+1} and a preview of up to 62 periods
+MAX_POINTS = 64
 
 
 @dataclass(frozen=True)
 class ReferenceSample:
-    """Positions (4, 3) and velocities (4, 3) of JOINTS at t_k and at t_{k+1}."""
+    """Positions (4, 3) and velocities (4, 3) of JOINTS at t_k and at t_{k+1}.
+
+    ``preview``: the (positions, velocities) tables of t_{k+2}, t_{k+3}, .. (empty: none).
+    """
 
     t_ns: int
     delta_s: float
@@ -32,6 +40,7 @@ class ReferenceSample:
     velocities_now: np.ndarray
     positions_next: np.ndarray
     velocities_next: np.ndarray
+    preview: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
     @property
     def zmp_velocity_mps(self) -> np.ndarray:
@@ -74,19 +83,27 @@ def reference_to_msg(sample: ReferenceSample, frame_id: str = "world") -> MultiD
     msg.points = [
         _point(sample.positions_now, sample.velocities_now, 0.0),
         _point(sample.positions_next, sample.velocities_next, sample.delta_s),
+    ] + [
+        _point(positions, velocities, (j + 2) * sample.delta_s)
+        for j, (positions, velocities) in enumerate(sample.preview)
     ]
     return msg
 
 
 def reference_to_cdr(sample: ReferenceSample, frame_id: str = "world") -> bytes:
     """The reference message of a sample, serialized directly (as reference_to_msg)."""
+    delta_ns = seconds_to_ns(sample.delta_s)
     return encode_multidof(
         sample.t_ns,
         frame_id,
         JOINTS,
         (
             (sample.positions_now, sample.velocities_now, 0),
-            (sample.positions_next, sample.velocities_next, seconds_to_ns(sample.delta_s)),
+            (sample.positions_next, sample.velocities_next, delta_ns),
+            *(
+                (positions, velocities, (j + 2) * delta_ns)
+                for j, (positions, velocities) in enumerate(sample.preview)
+            ),
         ),
     )
 
@@ -106,8 +123,9 @@ def msg_to_reference(msg: MultiDOFJointTrajectory) -> ReferenceSample:
     """The sample of a reference message.
 
     Raises:
-        MessageError: other joints, not two points (at 0 and at delta > 0), not a transform and
-            a velocity per joint, a value not finite or beyond MAX_ABS_SI_VALUE, a stamp out of
+        MessageError: other joints, fewer than two points (at 0 and at delta > 0), more than
+            MAX_POINTS, a preview point not at its multiple of delta, not a transform and a
+            velocity per joint, a value not finite or beyond MAX_ABS_SI_VALUE, a stamp out of
             range.
 
     """
@@ -156,8 +174,12 @@ def _sample(
     """
     if tuple(names) != JOINTS:
         raise error(f"{_KIND} joint_names", list(names), f"must be {list(JOINTS)}")
-    if len(points) != 2:
-        raise error(f"{_KIND} points", len(points), "two points (t_k and t_k+1) expected")
+    if not 2 <= len(points) <= MAX_POINTS:
+        raise error(
+            f"{_KIND} points",
+            len(points),
+            f"two points (t_k and t_k+1) and at most {MAX_POINTS - 2} of preview expected",
+        )
     for i, (translations, velocities, _) in enumerate(points):
         for name, table in zip(_TABLES, (translations, velocities)):
             if len(table) != len(JOINTS):
@@ -166,7 +188,7 @@ def _sample(
                     len(table),
                     f"one per joint ({len(JOINTS)}) expected",
                 )
-    tables = np.array([points[0][0], points[0][1], points[1][0], points[1][1]])
+    tables = np.array([table for point in points for table in point[:2]])
     check_array(tables, f"{_KIND} points", error, _entry_field)
     check_stamp_ns(stamp_ns, f"{_KIND} header.stamp", error)
     now_ns, next_ns = points[0][2], points[1][2]
@@ -176,7 +198,15 @@ def _sample(
         raise error(
             f"{_KIND} points[1].time_from_start", next_ns, "must be positive (t_k+1 - t_k)"
         )
-    return ReferenceSample(stamp_ns, next_ns * 1e-9, *tables)
+    for j, point in enumerate(points[2:], start=2):
+        if point[2] != j * next_ns:
+            raise error(
+                f"{_KIND} points[{j}].time_from_start",
+                point[2],
+                f"must be {j} x points[1]'s ({j * next_ns} ns)",
+            )
+    preview = tuple((tables[2 * j], tables[2 * j + 1]) for j in range(2, len(points)))
+    return ReferenceSample(stamp_ns, next_ns * 1e-9, *tables[:4], preview)
 
 
 def _entry_field(where: tuple[int, ...]) -> str:

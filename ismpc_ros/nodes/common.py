@@ -63,6 +63,8 @@ NODE_PARAMETERS = frozenset(
         "com_correction_gain",
         "send_ahead",
         "extrapolate_s",
+        # gait_generator_node
+        "reference_preview_steps",
         "max_reference_clock_offset_s",
         # nao_sim_node
         "min_sensor_subscribers",

@@ -19,6 +19,8 @@ safely: the plant and the bridge notice the missing references).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from geometry_msgs.msg import PolygonStamped
 from nav_msgs.msg import Odometry, Path
@@ -33,6 +35,7 @@ from ismpc_ros.core.gait_generator import GaitGenerator
 from ismpc_ros.core.lip import LipModel, divergent_component
 from ismpc_ros.core.output_checks import check_footsteps, check_reference
 from ismpc_ros.core.plan_checks import check_com_state
+from ismpc_ros.core.reference_preview import DEFAULT_PREVIEW_STEPS, preview_points
 from ismpc_ros.core.simulation import initial_state, standing_feet
 from msg_adapters.cdr import encode_path, restamp
 from msg_adapters.outputs import (
@@ -42,7 +45,7 @@ from msg_adapters.outputs import (
     polygon_to_region,
 )
 from msg_adapters.plans import WORLD_FRAME
-from msg_adapters.references import JOINTS, ReferenceSample, reference_to_cdr
+from msg_adapters.references import JOINTS, MAX_POINTS, ReferenceSample, reference_to_cdr
 from msg_adapters.stamps import seconds_to_ns
 from msg_adapters.state import cdr_to_com_state
 
@@ -55,7 +58,7 @@ from .common import (
     declare_watchdog_periods,
     fallback_after_s,
 )
-from .health import ERROR, OK, NodeHealth
+from .health import ERROR, OK, WARN, NodeHealth
 from .lifecycle import ChainNode, run_managed
 from .walk_clock import WalkClock
 
@@ -85,6 +88,17 @@ class GaitGeneratorNode(ChainNode):
                 self, "markers_every", 10, "control cycles between RViz updates", 1, 100000
             )
         )
+        self.preview_steps = int(
+            declare_parameter(
+                self,
+                "reference_preview_steps",
+                DEFAULT_PREVIEW_STEPS,
+                "periods after t_k+1 of the controller's plan sent with each reference (its "
+                "preview, followed by a consumer whose next reference is late; 0: none)",
+                0,
+                MAX_POINTS - 2,
+            )
+        )
         watchdog_periods = declare_watchdog_periods(self)
         start = GaitSchedule.standing_start(self.config, first_support_side=RIGHT)
         self.gait = GaitGenerator(self.config, standing_feet(start), RIGHT)
@@ -109,6 +123,7 @@ class GaitGeneratorNode(ChainNode):
         self.failures = 0
         self.held = 0
         self.predicted_states = 0
+        self.previews_dropped = 0
         self.candidate_cycles = 0  # cycles run on the candidate timing (STA gone)
         self.refused_join = False
         lifecycle_publisher = self.create_lifecycle_publisher
@@ -299,14 +314,15 @@ class GaitGeneratorNode(ChainNode):
         next_state = self.lip.step(state, velocity, cfg.sampling_time_s)
         sample = self._sample(stamp_ns, state, next_state, velocity, feet_now)
         chosen = solution.footsteps_in_world[: max(solution.num_footsteps_in_horizon, 1)]
+        support = plan.positions_in_world[1]
         try:
-            support = plan.positions_in_world[1]
             check_reference(cfg, JOINTS, sample.positions_now, sample.velocities_now, support)
             check_reference(cfg, JOINTS, sample.positions_next, sample.velocities_next, support)
             check_footsteps(cfg, chosen, support)
         except IsmpcError as exc:
             self.publish_hold(stamp_ns, plan, f"output refused ({exc})")
             return
+        sample = self._with_preview(sample, t, next_state, solution, plan, support)
         reference = reference_to_cdr(sample)
         self.pub_reference.publish(reference)
         offset = self.walk.offset_ns
@@ -335,6 +351,7 @@ class GaitGeneratorNode(ChainNode):
                     "footsteps_in_horizon": solution.num_footsteps_in_horizon,
                     "held_references": self.held,
                     "predicted_states": self.predicted_states,
+                    "previews_dropped": self.previews_dropped,
                     "candidate_cycles": self.candidate_cycles,
                 },
             )
@@ -382,6 +399,46 @@ class GaitGeneratorNode(ChainNode):
         return ReferenceSample(
             self.walk.ros_ns(stamp_ns), self.config.sampling_time_s, now, v_now, nxt, v_next
         )
+
+    def _with_preview(self, sample, t, next_state, solution, plan, support) -> ReferenceSample:
+        """The sample with the plan's next preview_steps instants (none if one is refused).
+
+        The preview is optional: an instant the output checks refuse (as they would the
+        reference) drops the preview and says so, the reference itself goes out.
+        """
+        if self.preview_steps == 0:
+            return sample
+        z = self.config.com_height_m
+        tables = []
+        for point in preview_points(
+            self.config,
+            t,
+            next_state,
+            solution,
+            plan,
+            {side: self.gait.feet[side] for side in (LEFT, RIGHT)},
+            self.gait.support_side,
+            self.gait.swing,
+            self.preview_steps,
+        ):
+            st, u, feet, v = point.state, point.zmp_velocity_mps, point.feet, point.feet_velocity
+            positions = np.array(
+                [[st[0, 0], st[1, 0], z], [st[0, 2], st[1, 2], 0.0], feet[LEFT], feet[RIGHT]]
+            )
+            velocities = np.array(
+                [[st[0, 1], st[1, 1], 0.0], [u[0], u[1], 0.0], v[LEFT], v[RIGHT]]
+            )
+            try:
+                check_reference(self.config, JOINTS, positions, velocities, support)
+            except IsmpcError as exc:
+                self.previews_dropped += 1
+                message = f"reference preview dropped ({exc})"
+                if self.previews_dropped == 1:
+                    self.get_logger().warning(message)
+                self.health.publish(t, WARN, message, {"previews_dropped": self.previews_dropped})
+                return sample
+            tables.append((positions, velocities))
+        return replace(sample, preview=tuple(tables))
 
     def _hold_sample(self, stamp_ns: int) -> ReferenceSample:
         """The last valid reference's t_{k+1} positions, at rest, stamped stamp_ns (walk)."""

@@ -6,10 +6,12 @@ the state estimator, and prints JSON, one record per run and a summary per varia
 
 - ``wall``: a robot's clock (``demo --clock wall``): every node on the wall clock, the body
   stamping its packets in ROS time as nao_lola does and publishing no /clock, the estimator's
-  timer the cycle source, the bridge extrapolating past the latest reference
-  (``extrapolate_s`` = one period);
-- ``sim_paced``: the paced run on the body's /clock of issue 16 (the chain keyed by sim-time
-  stamps, the bridge waiting for each instant's reference), the baseline.
+  timer the cycle source, the bridge following the latest reference's preview (the
+  controller's plan for the next 6 periods) until the next reference comes;
+- ``wall_no_preview``: the same without the preview, the bridge extrapolating one period past
+  the latest reference (what the wall-clock graph did before the preview), the baseline;
+- ``sim_paced``: the paced run on the body's /clock (the chain keyed by sim-time stamps), the
+  bridge on the preview as on the wall clock.
 
 Each record: walked or the fall's time and reason, the mean forward speed, the CoM tracking
 error against the bridge's target (median, p99), the chain's latency (when the recorder heard
@@ -28,7 +30,15 @@ from typing import Any
 
 import numpy as np
 
-VARIANTS = {"wall": {"clock": "wall"}, "sim_paced": {"clock": "sim"}}
+VARIANTS: dict[str, dict[str, Any]] = {
+    "wall": {"clock": "wall"},
+    # the baseline of the same session: no preview, one period of extrapolation
+    "wall_no_preview": {
+        "clock": "wall",
+        "extra_parameters": {"reference_preview_steps": 0, "extrapolate_s": 0.05},
+    },
+    "sim_paced": {"clock": "sim"},
+}
 
 
 def chain_latency_ms(bag_path: str, origin_ns: int) -> dict[str, float]:

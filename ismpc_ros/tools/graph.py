@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..core.reference_preview import DEFAULT_PREVIEW_STEPS
 from ..robots import get_robot
 
 NODES = ("footstep_plan_node", "sta_node", "gait_generator_node", "lip_plant_node")
@@ -200,11 +201,15 @@ def start_nodes(
             # lock-step: the body applies each command at its stamp, so the bridge sends a
             # cycle's commands at once and the body waits once per control period
             per_node["nao_bridge_node"]["send_ahead"] = True
-        if run.clock == "wall":
-            # a robot's clock: the reference of t_k comes after t_k, the body cannot wait
+        if run.clock == "wall" or run.real_time_factor > 0.0:
+            # a robot's rhythm: the reference of t_k comes after t_k, now and then several
+            # periods late; the body cannot wait: the bridge follows the latest reference's
+            # preview (the controller's plan) until the next one comes
             from ..robots import load_robot
 
-            per_node["nao_bridge_node"]["extrapolate_s"] = load_robot(run.robot).sampling_time_s
+            per_node["nao_bridge_node"]["extrapolate_s"] = bridge_extrapolate_s(
+                load_robot(run.robot).sampling_time_s
+            )
         if run.pendulum is not None:
             mass, length, angle, t0, direction = run.pendulum
             per_node["nao_sim_node"].update(
@@ -236,6 +241,16 @@ def start_nodes(
             cmd, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=str(REPO_ROOT)
         )
     return procs
+
+
+def bridge_extrapolate_s(delta_s: float, preview_steps: int = DEFAULT_PREVIEW_STEPS) -> float:
+    """How far past a reference's t_{k+1} a paced bridge commands from it [s].
+
+    Along the reference's preview (preview_steps periods), then one period more carried on at
+    its last velocity (research/latency_study.py measured it against holding and against one
+    period of extrapolation without a preview).
+    """
+    return (preview_steps + 1) * delta_s
 
 
 def stop_graph(procs: dict[str, subprocess.Popen]) -> dict[str, int | None]:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -75,10 +75,12 @@ class BridgeSettings:
             (a wall clock read against references stamped on sim time is 1e17 instants
             ahead of them).
         extrapolate_s: an instant past the latest reference's t_{k+1}, by at most this long
-            [s], is commanded at once from that reference carried on at its t_{k+1} velocity
-            (positions continuous, velocities too; stats.extrapolated) instead of waiting for
-            its own: on the wall clock the reference of t_k comes some milliseconds after
-            t_k, and the body must not wait that long for every command. 0 (the default):
+            [s], is commanded at once from that reference (stats.extrapolated) instead of
+            waiting for its own: along its preview, the controller's plan for the instants
+            after t_{k+1}, where it has one, and past that carried on at its last velocity
+            (positions continuous, velocities too). On the wall clock the reference of t_k
+            comes some milliseconds after t_k, and on a loaded PC now and then a few periods
+            late: the body must not wait, nor freeze, that long. 0 (the default, lock-step):
             an instant waits for the reference that covers it.
 
     """
@@ -118,9 +120,11 @@ class BridgeSettings:
 
 @dataclass(frozen=True)
 class GaitReference:
-    """One gait reference: CoM and soles at t_k (index 0) and t_{k+1} (index 1), world frame.
+    """One gait reference: CoM and soles at t_k (row 0), t_{k+1} (row 1), world frame.
 
-    Positions and velocities are (2, 3) arrays [m], [m/s]; t_ns is t_k, delta_ns t_{k+1} - t_k.
+    Positions and velocities are (n, 3) arrays [m], [m/s], n >= 2; t_ns is t_k, delta_ns
+    t_{k+1} - t_k. Rows 2 .. n - 1 are the preview (core/reference_preview.py): what the
+    controller plans at t_{k+2} .., one period apart, used only past t_{k+1}.
     """
 
     t_ns: int
@@ -141,28 +145,37 @@ class GaitReference:
         """True when t_k <= t < t_{k+1}: each instant has one reference, t_{k+1} the next."""
         return self.t_ns <= t_ns < self.end_ns
 
+    @property
+    def preview_end_ns(self) -> int:
+        """The last instant the reference plans (t_{k+1} without a preview) [ns]."""
+        return self.t_ns + (self.com.shape[0] - 1) * self.delta_ns
+
     def sample(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CoM, left sole and right sole positions (3,) at t (cubic Hermite, clamped).
 
-        Past t_{k+1} (an extrapolation, BridgeSettings.extrapolate_s) each goes on from its
-        t_{k+1} position at its t_{k+1} velocity.
+        Between two rows the Hermite cubic of their positions and velocities (t_k to t_{k+1}
+        first, then along the preview); past the last row (an extrapolation,
+        BridgeSettings.extrapolate_s) each goes on from it at its velocity.
         """
-        if t_ns > self.end_ns:
-            lead = (t_ns - self.end_ns) * 1e-9
+        last = self.com.shape[0] - 1
+        if t_ns > self.preview_end_ns:
+            lead = (t_ns - self.preview_end_ns) * 1e-9
             return (
-                self.com[1] + lead * self.com_velocity[1],
-                self.left_sole[1] + lead * self.left_sole_velocity[1],
-                self.right_sole[1] + lead * self.right_sole_velocity[1],
+                self.com[last] + lead * self.com_velocity[last],
+                self.left_sole[last] + lead * self.left_sole_velocity[last],
+                self.right_sole[last] + lead * self.right_sole_velocity[last],
             )
+        i = min(max((t_ns - self.t_ns) // self.delta_ns, 0), last - 1) if t_ns > self.end_ns else 0
         duration = self.delta_ns * 1e-9
-        s = min(max((t_ns - self.t_ns) / self.delta_ns, 0.0), 1.0)
+        start_ns = self.t_ns + i * self.delta_ns
+        s = min(max((t_ns - start_ns) / self.delta_ns, 0.0), 1.0)
         h00 = 2 * s**3 - 3 * s**2 + 1
         h10 = (s**3 - 2 * s**2 + s) * duration
         h01 = -2 * s**3 + 3 * s**2
         h11 = (s**3 - s**2) * duration
 
         def at(p: np.ndarray, v: np.ndarray) -> np.ndarray:
-            return h00 * p[0] + h10 * v[0] + h01 * p[1] + h11 * v[1]
+            return h00 * p[i] + h10 * v[i] + h01 * p[i + 1] + h11 * v[i + 1]
 
         return (
             at(self.com, self.com_velocity),
@@ -178,38 +191,36 @@ def gait_reference(
     velocities_now: np.ndarray,
     positions_next: np.ndarray,
     velocities_next: np.ndarray,
+    preview: Sequence[tuple[np.ndarray, np.ndarray]] = (),
 ) -> GaitReference:
     """A GaitReference from the (4, 3) tables of joints com, zmp, l_sole, r_sole.
+
+    preview: the (positions, velocities) tables of t_{k+2}, t_{k+3}, .. (none: the reference
+    ends at t_{k+1}).
 
     Raises:
         KinematicsError: a non-finite value, or a period not in (0, MAX_GAIT_PERIOD_NS].
 
     """
-    tables = [
-        np.asarray(t, dtype=float).reshape(4, 3)
-        for t in (positions_now, velocities_now, positions_next, velocities_next)
-    ]
-    if not all(np.isfinite(t).all() for t in tables):
+    pairs = [(positions_now, velocities_now), (positions_next, velocities_next), *preview]
+    positions = np.array([np.asarray(p, dtype=float).reshape(4, 3) for p, _ in pairs])
+    velocities = np.array([np.asarray(v, dtype=float).reshape(4, 3) for _, v in pairs])
+    if not (np.isfinite(positions).all() and np.isfinite(velocities).all()):
         raise KinematicsError("the gait reference is not finite", "reference")
     if not 0 < delta_ns <= MAX_GAIT_PERIOD_NS:
         raise KinematicsError(
             f"period {delta_ns} ns must be positive and at most {MAX_GAIT_PERIOD_NS} ns",
             "reference",
         )
-    p0, v0, p1, v1 = tables
-
-    def pair(a: np.ndarray, b: np.ndarray, row: int) -> np.ndarray:
-        return np.array([a[row], b[row]])
-
     return GaitReference(
         int(t_ns),
         int(delta_ns),
-        pair(p0, p1, 0),
-        pair(v0, v1, 0),
-        pair(p0, p1, 2),
-        pair(v0, v1, 2),
-        pair(p0, p1, 3),
-        pair(v0, v1, 3),
+        positions[:, 0].copy(),
+        velocities[:, 0].copy(),
+        positions[:, 2].copy(),
+        velocities[:, 2].copy(),
+        positions[:, 3].copy(),
+        velocities[:, 3].copy(),
     )
 
 
@@ -220,6 +231,7 @@ def gait_reference_of(sample: Any) -> GaitReference:
         KinematicsError: a non-finite value, or a period not in (0, MAX_GAIT_PERIOD_NS].
 
     """
+    preview = getattr(sample, "preview", ())
     return gait_reference(
         sample.t_ns,
         int(round(sample.delta_s * 1e9)),
@@ -227,6 +239,7 @@ def gait_reference_of(sample: Any) -> GaitReference:
         sample.velocities_now,
         sample.positions_next,
         sample.velocities_next,
+        preview,
     )
 
 
@@ -387,7 +400,7 @@ class NaoBridge:
                 right_velocity[0] = previous.right_sole_velocity[1]
         self._corrections[reference.t_ns] = (start, end)
         com[0, :2] += start
-        com[1, :2] += end
+        com[1:, :2] += end
         return GaitReference(
             reference.t_ns,
             reference.delta_ns,
