@@ -30,6 +30,8 @@ class GaitGenerator:
         self.mpc = IsMpc(config, backend)
         #: position (x, y, z) of each foot by side (+1 left, -1 right) [m]
         self.feet = {side: np.asarray(p, dtype=float).copy() for side, p in feet_in_world.items()}
+        #: yaw of each foot about the world z axis by side [rad] (0 until a walk turns)
+        self.foot_yaws = dict.fromkeys(self.feet, 0.0)
         self.support_side = support_side
         self.swing = self._new_swing()
         self.last_solution: MpcSolution | None = None
@@ -37,7 +39,8 @@ class GaitGenerator:
     def _new_swing(self) -> SwingFoot:
         cfg = self.config
         speed = cfg.swing_velocity_max_mps if cfg.swing_profile == "speed_bound" else None
-        return SwingFoot(self.feet[-self.support_side], cfg.swing_height_m, speed)
+        side = -self.support_side
+        return SwingFoot(self.feet[side], cfg.swing_height_m, speed, self.foot_yaws.get(side, 0.0))
 
     @property
     def swing_side(self) -> int:
@@ -54,6 +57,7 @@ class GaitGenerator:
         side = self.swing_side
         self.swing.land(self.swing.position[:2])
         self.feet[side] = self.swing.position.copy()
+        self.foot_yaws[side] = self.swing.yaw_rad
         self.support_side = side
         self.swing = self._new_swing()
         return self.feet[side]
@@ -72,18 +76,23 @@ class GaitGenerator:
     def advance_swing(self, t_s: float, plan: FootstepPlan, solution: MpcSolution) -> None:
         """Move the swing foot over [t_s, t_s + delta] toward the chosen footstep.
 
-        When footstep j = 1 is no step (a finite plan's standing footstep, or no candidate at
-        all) no foot swings: the foot stays on the ground where it is, at rest.
+        Its yaw turns toward the footstep's planned yaw (the plan's: IS-MPC does not change
+        orientations). When footstep j = 1 is no step (a finite plan's standing footstep, or no
+        candidate at all) no foot swings: the foot stays on the ground where it is, at rest.
         """
         if not plan.next_is_step:
             self.swing.land(self.swing.position[:2])
             self.feet[self.swing_side] = self.swing.position.copy()
+            self.foot_yaws[self.swing_side] = self.swing.yaw_rad
             return
+        yaws = plan.yaws_in_world_rad
         self.swing.advance(
             t_s,
             t_s + self.config.sampling_time_s,
             float(plan.ds_end_times_s[1]),
             plan.next_landing_time_s,
             np.asarray(solution.first_footstep_in_world),
+            0.0 if yaws is None else float(yaws[2]),
         )
         self.feet[self.swing_side] = self.swing.position.copy()
+        self.foot_yaws[self.swing_side] = self.swing.yaw_rad

@@ -14,6 +14,19 @@ the robot is in the world. The constraint matrix is shared by both axes; it is b
 only its footstep block is refreshed each tick. What depends on the plan only (cost, kinematic
 bounds, tail sums) is cached with the plan, which the schedule hands out unchanged between
 landings.
+
+Turning (doc/turning.md): each footstep's ZMP and kinematic constraints are written in that
+footstep's frame. The double-support region between two rotated feet is the set of
+(1 - sigma) (p^{j-1} + R_{j-1} u) + sigma (p^j + R_j u), u in the footprint box: a box of
+orientation M = (1 - sigma) R_{j-1} + sigma R_j (a scaled rotation), centered on the sliding
+center, inside the two feet's convex hull. Rotated boxes couple x and y, so
+
+- a straight plan (every yaw 0) is solved as the paper does, one QP per axis, unchanged;
+- a plan whose footsteps all share one yaw theta is solved the same way in that footstep frame
+  (the plan and the state rotated by -theta, the solution back): the split is exact there;
+- any other plan (a turn under way in the window) is one coupled QP over both axes: the ZMP
+  velocities and footsteps of x and y, two stability equalities, two rows per ZMP sample (the
+  region's two axes) and two per footstep (the kinematic box in the previous footstep's frame).
 """
 
 from __future__ import annotations
@@ -154,6 +167,9 @@ class IsMpc:
         c, cfg = self._c, self.config
         self._capacity = max_footsteps
         self._cache = None
+        self._coupled: _CoupledStructure | None = None  # built at the first turning plan
+        self._turned: tuple[FootstepPlan, FootstepPlan, float] | None = None
+        self._yaw_kind: tuple[FootstepPlan, float | None] | None = None
         n = c + max_footsteps
         m = 1 + c + max_footsteps
         a = np.zeros((m, n))
@@ -266,7 +282,21 @@ class IsMpc:
         )  # a standing footstep is no step
 
     def solve(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
-        """Run one IS-MPC iteration at time t_s [s] for the LIP state (2, 3)."""
+        """Run one IS-MPC iteration at time t_s [s] for the LIP state (2, 3).
+
+        A straight plan is solved per axis; a plan with yaws as the module docstring says.
+        """
+        if plan.yaws_in_world_rad is not None:
+            kind = self._yaw_kind
+            if kind is None or kind[0] is not plan:
+                kind = self._yaw_kind = (plan, common_yaw(plan))
+            if kind[1] is None:
+                return self.solve_coupled(t_s, plan, state)
+            if kind[1] != 0.0:
+                return self._solve_turned(t_s, plan, state, kind[1])
+        return self._solve_axes(t_s, plan, state)
+
+    def _solve_axes(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
         started = time.perf_counter()
         px, py, f_in = self.build(t_s, plan, state)
         built = time.perf_counter()
@@ -301,6 +331,241 @@ class IsMpc:
             built - started,
             solved - built,
         )
+
+    # --- turning -----------------------------------------------------------------------------
+    def _solve_turned(
+        self, t_s: float, plan: FootstepPlan, state: np.ndarray, yaw_rad: float
+    ) -> MpcSolution:
+        """Every footstep at yaw theta: the per-axis QPs in the footsteps' frame, rotated back."""
+        turned = self._turned
+        if turned is None or turned[0] is not plan:
+            c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+            local = plan.positions_in_world @ np.array([[c, -s], [s, c]])  # R^T p, per row
+            rotated = FootstepPlan(local, plan.sides, plan.landing_times_s, plan.ds_end_times_s)
+            turned = self._turned = (plan, rotated, yaw_rad)
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        state_local = np.array([c * state[0] + s * state[1], -s * state[0] + c * state[1]])
+        solution = self._solve_axes(t_s, turned[1], state_local)
+        sol = solution._solutions
+        back = None
+        if sol is not None:
+            back = (c * sol[0] - s * sol[1], s * sol[0] + c * sol[1])
+        (zx, zy), (fx, fy) = solution._zmp_origin, solution._footstep_origin
+        return MpcSolution(
+            solution.found,
+            solution.status,
+            solution.num_footsteps_in_horizon,
+            back,
+            (c * zx - s * zy, s * zx + c * zy),
+            (c * fx - s * fy, s * fx + c * fy),
+            self._c,
+            self._delta,
+            solution.build_time_s,
+            solution.solve_time_s,
+        )
+
+    def build_coupled(
+        self, t_s: float, plan: FootstepPlan, state: np.ndarray
+    ) -> tuple[CoupledProblem, int]:
+        """Build the coupled QP of a turning plan at t_s for the LIP state (2, 3).
+
+        Returns the problem and F. Its arrays are buffers of this object, overwritten by the
+        next call.
+        """
+        c = self._c
+        horizon_end = t_s + self.horizon_s
+        cache = self._plan_cache(plan)
+        f_in = max(bisect_left(cache.landings, horizon_end - 1e-12) - 1, 0)
+        if f_in > self._capacity:
+            self._build_structure(f_in + 1)
+            cache = self._plan_cache(plan)
+        structure = self._coupled
+        if structure is None:
+            structure = self._coupled = _CoupledStructure(self)
+        turning = cache.turning(self)
+        cap = self._capacity
+
+        block = cache.sigma_block
+        np.subtract(self._samples_column, cache.starts - t_s, out=block)
+        np.multiply(block, cache.inv_width, out=block)
+        np.minimum(block, 1.0, out=block)
+        np.maximum(block, 0.0, out=block)
+        sigma = self._sigma
+        weights = sigma[:, 1:-1] - sigma[:, 2:]  # footstep j's share of the region center
+
+        # orientation M_k = (1 - sigma) R_{j-1} + sigma R_j of the region at each sample
+        orient = turning.unit_first + block @ turning.unit_increments
+        mc, ms = orient[:, 0], orient[:, 1]
+        scale2 = mc * mc + ms * ms
+
+        ox, oy = float(state[0, 2]), float(state[1, 2])
+        (px0, py0), _ = cache.realized
+        cx = (px0 - ox) + cache.increment_0[0, 0] * sigma[:, 0]
+        cy = (py0 - oy) + cache.increment_0[1, 0] * sigma[:, 0]
+
+        a, tril = structure.a, structure.tril
+        r1, r2 = 2, 2 + c
+        k0, k1 = 2 * c, 2 * c + cap
+        np.multiply(mc[:, None], tril, out=a[r1:r2, :c])
+        np.multiply(ms[:, None], tril, out=a[r1:r2, c:k0])
+        np.multiply(-mc[:, None], weights, out=a[r1:r2, k0:k1])
+        np.multiply(-ms[:, None], weights, out=a[r1:r2, k1:])
+        np.multiply(-ms[:, None], tril, out=a[r2 : r2 + c, :c])
+        np.multiply(mc[:, None], tril, out=a[r2 : r2 + c, c:k0])
+        np.multiply(ms[:, None], weights, out=a[r2 : r2 + c, k0:k1])
+        np.multiply(-mc[:, None], weights, out=a[r2 : r2 + c, k1:])
+
+        lower, upper = structure.lower, structure.upper
+        hzx, hzy = self._half_zmp[0, 0], self._half_zmp[1, 0]
+        center1 = mc * cx + ms * cy
+        center2 = mc * cy - ms * cx
+        np.subtract(center1, scale2 * hzx, out=lower[r1:r2])
+        np.add(center1, scale2 * hzx, out=upper[r1:r2])
+        np.subtract(center2, scale2 * hzy, out=lower[r2 : r2 + c])
+        np.add(center2, scale2 * hzy, out=upper[r2 : r2 + c])
+
+        tail_x, tail_y = cache.tail(t_s, horizon_end)
+        decay = self._decay_horizon
+        inv_eta = 1.0 / self.eta
+        lower[0] = upper[0] = (
+            float(state[0, 0]) + float(state[0, 1]) * inv_eta - ox - (tail_x - ox * decay)
+        )
+        lower[1] = upper[1] = (
+            float(state[1, 0]) + float(state[1, 1]) * inv_eta - oy - (tail_y - oy * decay)
+        )
+        kin = r2 + c
+        lower[kin:] = turning.kin_lower
+        upper[kin:] = turning.kin_upper
+        if f_in < cap:  # footsteps beyond the horizon are free
+            for first in (kin + f_in, kin + cap + f_in):
+                lower[first : first - f_in + cap] = -INFINITE_BOUND
+                upper[first : first - f_in + cap] = INFINITE_BOUND
+        return (
+            CoupledProblem(turning.f, a, lower, upper, (ox, oy), cache.realized[1]),
+            min(f_in, cache.num_steps),
+        )
+
+    def solve_coupled(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
+        """One IS-MPC iteration as one QP over both axes (what solve runs for a turning plan).
+
+        Any plan may be given: for a straight one it is the per-axis QPs stacked.
+        """
+        started = time.perf_counter()
+        problem, f_in = self.build_coupled(t_s, plan, state)
+        built = time.perf_counter()
+        result = self._coupled.backend.solve(problem.f, problem.a, problem.lower, problem.upper)
+        solved = time.perf_counter()
+        solutions = None
+        if result.found:
+            c, cap = self._c, self._capacity
+            x = result.x
+            solutions = (
+                np.concatenate([x[:c], x[2 * c : 2 * c + cap]]),
+                np.concatenate([x[c : 2 * c], x[2 * c + cap :]]),
+            )
+        return MpcSolution(
+            result.found,
+            "optimal" if result.found else f"xy: {result.status}",
+            f_in,
+            solutions,
+            problem.zmp_origin_m,
+            tuple(problem.footstep_origin_m),
+            self._c,
+            self._delta,
+            built - started,
+            solved - built,
+        )
+
+
+def common_yaw(plan: FootstepPlan) -> float | None:
+    """The yaw every footstep of the plan shares [rad] (0.0 when straight), None if they differ."""
+    yaws = plan.yaws_in_world_rad
+    if yaws is None:
+        return 0.0
+    first = float(yaws[0])
+    return first if bool(np.all(yaws == first)) else None
+
+
+class CoupledProblem(NamedTuple):
+    """The coupled QP of a turning plan: min 1/2 x'Hx + f'x, lower <= A x <= upper.
+
+    x = (ZMP velocities x (C), y (C) [m/s], footsteps x (cap), y (cap) relative to
+    `footstep_origin_m` [m]); rows: the x and y stability equalities, the ZMP rows along the
+    region's first axis (C), along its second (C), the kinematic rows along the previous
+    footstep's x axis (cap), along its y axis (cap). The ZMP rows are relative to `zmp_origin_m`.
+    """
+
+    f: np.ndarray
+    a: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    zmp_origin_m: tuple[float, float]
+    footstep_origin_m: tuple[float, float]
+
+
+class _CoupledStructure:
+    """The coupled QP's matrix, bounds and backend for IS-MPC's capacity (built once)."""
+
+    def __init__(self, mpc: IsMpc) -> None:
+        c, cap = mpc._c, mpc._capacity
+        n = 2 * c + 2 * cap
+        m = 2 + 2 * c + 2 * cap
+        a = np.zeros((m, n))
+        a[0, :c] = mpc.stability_row
+        a[1, c : 2 * c] = mpc.stability_row
+        self.a = a
+        self.tril = mpc._delta * np.tril(np.ones((c, c)))
+        self.lower = np.zeros(m)
+        self.upper = np.zeros(m)
+        hessian = 2.0 * np.concatenate(
+            [np.ones(2 * c), np.full(2 * cap, mpc.config.footstep_weight)]
+        )
+        self.backend = make_backend(mpc.backend_name, hessian, m, num_equalities=2)
+        self.kin_rows = slice(2 + 2 * c, m)
+
+
+class _TurningData:
+    """What the coupled QP needs of a turning plan beyond _PlanCache (built once per plan)."""
+
+    def __init__(self, plan: FootstepPlan, cache: _PlanCache, mpc: IsMpc) -> None:
+        c, cap = mpc._c, mpc._capacity
+        cfg = mpc.config
+        yaws = plan.yaws_rad.tolist()
+        units = [(math.cos(y), math.sin(y)) for y in yaws]
+        k = cache.sigma_block.shape[1]  # ramps 0..k-1, from footstep row i to row i + 1
+        self.unit_first = np.array(units[0])
+        self.unit_increments = np.array(
+            [(b[0] - a[0], b[1] - a[1]) for a, b in zip(units[:k], units[1 : k + 1])]
+        ).reshape(k, 2)
+        # kinematic rows: footstep j (variable j - 1) in the frame of footstep j - 1 (row j)
+        rows = [min(j, len(yaws) - 1) for j in range(1, cap + 1)]
+        cos_prev = np.array([units[r][0] for r in rows])
+        sin_prev = np.array([units[r][1] for r in rows])
+        difference = np.eye(cap) - np.eye(cap, k=-1)
+        a = mpc._coupled.a
+        kin = mpc._coupled.kin_rows
+        block = np.block(
+            [
+                [cos_prev[:, None] * difference, sin_prev[:, None] * difference],
+                [-sin_prev[:, None] * difference, cos_prev[:, None] * difference],
+            ]
+        )
+        a[kin, 2 * c :] = block  # the same for every turning plan's capacity: refreshed here
+        hkx, hky = mpc._half_kin[0, 0], mpc._half_kin[1, 0]
+        ell = cfg.foot_separation_m
+        num_ramps = len(cache.landings)
+        take = min(num_ramps - 1, cap)
+        nominal_y = [s * ell for s in plan.sides[2 : 2 + take].tolist()] + [0.0] * (cap - take)
+        self.kin_lower = np.array([-hkx] * cap + [v - hky for v in nominal_y])
+        self.kin_upper = np.array([hkx] * cap + [v + hky for v in nominal_y])
+        standing = num_ramps - 2
+        if cache.num_steps < num_ramps - 1 and standing < cap:
+            dx, dy = cache.increments[standing + 1]
+            cp, sp = cos_prev[standing], sin_prev[standing]
+            self.kin_lower[standing] = self.kin_upper[standing] = cp * dx + sp * dy
+            self.kin_lower[cap + standing] = self.kin_upper[cap + standing] = cp * dy - sp * dx
+        self.f = np.concatenate([np.zeros(2 * c), cache.f[0][c:], cache.f[1][c:]])
+        self.block = block
 
 
 class _PlanCache:
@@ -363,6 +628,15 @@ class _PlanCache:
             ]
         )
         self._suffix: dict[int, tuple[float, float]] = {}
+        self._turning: _TurningData | None = None
+
+    def turning(self, mpc: IsMpc) -> _TurningData:
+        """The coupled QP's per-plan data (built at the first coupled tick of the plan)."""
+        if self._turning is None:
+            self._turning = _TurningData(self.plan, self, mpc)
+        else:
+            mpc._coupled.a[mpc._coupled.kin_rows, 2 * mpc._c :] = self._turning.block
+        return self._turning
 
     def _tail_suffix(self, first: int) -> tuple[float, float]:
         """sum_{j >= first} e^{-eta (s_j - t_ref)} K_j (x^j - x^{j-1}) for both axes.

@@ -295,7 +295,14 @@ class ClosedLoop:
         solution = self.gait.solve(t, plan, self.state)
         record.update(
             tick_record(
-                cfg, self.state, plan, in_ds, candidate_next, solution, self.gait.swing.position
+                cfg,
+                self.state,
+                plan,
+                in_ds,
+                candidate_next,
+                solution,
+                self.gait.swing.position,
+                self.gait.swing.yaw_rad,
             )
         )
         if decision is not None:
@@ -385,8 +392,9 @@ def tick_record(
     candidate_next_landing_s: float,
     solution: MpcSolution,
     swing_position: np.ndarray,
+    swing_yaw_rad: float = 0.0,
 ) -> dict[str, Any]:
-    """The run.json record of one IS-MPC tick (without the STA part)."""
+    """The run.json record of one IS-MPC tick (without the STA part); yaws in [rad]."""
     xu = divergent_component(state, config.eta)
     record: dict[str, Any] = {
         "com": state[:, 0].tolist(),
@@ -413,6 +421,7 @@ def tick_record(
         "candidate_next_landing_s": candidate_next_landing_s,
         "adapted_next_landing_s": plan.next_landing_time_s,
         "swing_foot": np.asarray(swing_position).tolist(),
+        "swing_foot_yaw": float(swing_yaw_rad),
         "qp_status": solution.status,
         "qp_build_time_s": solution.build_time_s,
         "qp_solve_time_s": solution.solve_time_s,

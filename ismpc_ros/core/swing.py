@@ -11,6 +11,11 @@ landing. Horizontally there are two profiles:
   otherwise. The time it still needs, max(|x_sw - x_f^1|, |y_sw - y_f^1|) / v_sw_max, is then
   exactly the eps_t of QP-STA in single support.
 
+The foot's yaw goes from its lift-off yaw to the target footstep's yaw over the single support:
+a cubic from the current yaw and yaw rate to the target's, reached at the landing time with zero
+yaw rate (re-anchored at the current swing state like the horizontal cubic), the same for both
+profiles. A walk without yaw keeps it at 0 throughout.
+
 Whatever the timing, the foot state stays finite: a landing already past or a single support too
 short to swing in puts the foot on its target; a landing or lift-off time that is not finite
 (no landing planned, as at the end of a finite plan) or a non-finite target puts the foot down
@@ -44,9 +49,13 @@ class SwingFoot:
         position_in_world: np.ndarray,
         lift_height_m: float,
         max_speed_mps: float | None = None,
+        yaw_rad: float = 0.0,
     ) -> None:
         self.position = np.asarray(position_in_world, dtype=float).copy()
         self.velocity = np.zeros(3)
+        #: the sole's yaw about the world z axis [rad] and its rate [rad/s]
+        self.yaw_rad = float(yaw_rad)
+        self.yaw_rate_rad_s = 0.0
         self.lift_height_m = float(lift_height_m)
         #: horizontal speed bound per axis [m/s]; None selects the cubic profile
         self.max_speed_mps = max_speed_mps
@@ -58,11 +67,13 @@ class SwingFoot:
         liftoff_time_s: float,
         landing_time_s: float,
         target_xy: np.ndarray,
+        target_yaw_rad: float = 0.0,
     ) -> None:
         """Move the foot from t_from to t_to [s] toward target_xy [m], landing at landing_time.
 
-        Lift-off is at liftoff_time_s (the end of the double support) [s]. Degenerate inputs
-        degrade as the module says; the state is never non-finite.
+        Lift-off is at liftoff_time_s (the end of the double support) [s]; the yaw turns to
+        target_yaw_rad [rad] by the landing. Degenerate inputs degrade as the module says; the
+        state is never non-finite.
         """
         target = np.asarray(target_xy, dtype=float).reshape(-1)[:2]
         timing = (t_from_s, t_to_s, liftoff_time_s, landing_time_s)
@@ -70,16 +81,56 @@ class SwingFoot:
             all(math.isfinite(float(v)) for v in timing)
             and target.shape == (2,)
             and np.isfinite(target).all()
+            and math.isfinite(float(target_yaw_rad))
         ):
             # no landing to time (or nothing to aim at): the foot goes down where it is
             here = self.position[:2] if np.isfinite(self.position[:2]).all() else np.zeros(2)
-            self.land(here)
+            self.land(here, self.yaw_rad if math.isfinite(self.yaw_rad) else 0.0)
             return
+        yaw_target = float(target_yaw_rad)
         self._advance(
             float(t_from_s), float(t_to_s), float(liftoff_time_s), float(landing_time_s), target
         )
-        if not (np.isfinite(self.position).all() and np.isfinite(self.velocity).all()):
-            self.land(target)  # an overflow of an absurd state: the foot is put on its target
+        if yaw_target != 0.0 or self.yaw_rad != 0.0:
+            self._turn(
+                float(t_from_s),
+                float(t_to_s),
+                float(liftoff_time_s),
+                float(landing_time_s),
+                yaw_target,
+            )
+        if not (
+            np.isfinite(self.position).all()
+            and np.isfinite(self.velocity).all()
+            and math.isfinite(self.yaw_rad)
+            and math.isfinite(self.yaw_rate_rad_s)
+        ):
+            # an overflow of an absurd state: the foot is put on its target
+            self.land(target, yaw_target)
+
+    def _turn(
+        self,
+        t_from_s: float,
+        t_to_s: float,
+        liftoff_time_s: float,
+        landing_time_s: float,
+        target_yaw_rad: float,
+    ) -> None:
+        """The yaw's cubic over [t_from, t_to] toward the target yaw, reached at landing."""
+        start = max(t_from_s, liftoff_time_s)
+        if t_to_s <= start:
+            return  # on the ground in double support: the sole does not turn
+        if t_from_s >= landing_time_s or landing_time_s - start <= 1e-9:
+            self.yaw_rad, self.yaw_rate_rad_s = target_yaw_rad, 0.0
+            return
+        yaw, rate = _cubic(
+            np.array([self.yaw_rad]),
+            np.array([self.yaw_rate_rad_s]),
+            np.array([target_yaw_rad]),
+            landing_time_s - start,
+            t_to_s - start,
+        )
+        self.yaw_rad, self.yaw_rate_rad_s = float(yaw[0]), float(rate[0])
 
     def _advance(
         self,
@@ -127,7 +178,10 @@ class SwingFoot:
         self.position = np.array([xy[0], xy[1], z[0]])
         self.velocity = np.array([vxy[0], vxy[1], vz[0]])
 
-    def land(self, target_xy: np.ndarray) -> None:
-        """Put the foot on the ground at the target."""
+    def land(self, target_xy: np.ndarray, yaw_rad: float | None = None) -> None:
+        """Put the foot on the ground at the target (at yaw_rad [rad]; None: its own yaw)."""
         self.position = np.array([target_xy[0], target_xy[1], 0.0])
         self.velocity = np.zeros(3)
+        if yaw_rad is not None:
+            self.yaw_rad = float(yaw_rad)
+        self.yaw_rate_rad_s = 0.0

@@ -36,9 +36,33 @@ def _stats_us(samples_s: list[float]) -> dict[str, float]:
     }
 
 
-def bench_ismpc(config: RobotConfig, backend: str, num_ticks: int) -> dict[str, Any]:
-    """Per-tick build and solve cost of IS-MPC (both axes) over a forward walk."""
-    loop = ClosedLoop(config, backend=backend)
+def turning_walks(config: RobotConfig) -> dict[str, tuple[tuple[float, float], float]]:
+    """The bench's turning walks: name -> (velocity (vx, vy) in the base frame [m/s], omega).
+
+    Turning in place at the per-step rotation limit, and a circle of 1 m radius at 0.1 m/s
+    (omega = v / r = 0.1 rad/s): every window then holds footsteps of different yaws, so every
+    tick solves the coupled QP (ismpc.py).
+    """
+    return {
+        "turn in place": ((0.0, 0.0), config.max_step_yaw_rad / config.step_duration_s),
+        "circle r = 1 m": ((0.1, 0.0), 0.1),
+    }
+
+
+def bench_ismpc(
+    config: RobotConfig,
+    backend: str,
+    num_ticks: int,
+    velocity_mps: tuple[float, float] | None = None,
+    yaw_rate_rad_s: float = 0.0,
+    walk: str = "forward",
+) -> dict[str, Any]:
+    """Per-tick build and solve cost of IS-MPC (both axes) over a walk (default: forward)."""
+
+    def new_loop() -> ClosedLoop:
+        return ClosedLoop(config, velocity_mps, backend=backend, yaw_rate_rad_s=yaw_rate_rad_s)
+
+    loop = new_loop()
     build: list[float] = []
     solve: list[float] = []
     total: list[float] = []
@@ -50,8 +74,9 @@ def bench_ismpc(config: RobotConfig, backend: str, num_ticks: int) -> dict[str, 
         total.append(record["qp_build_time_s"] + record["qp_solve_time_s"])
         if "fell" in record:
             failures += 1
-            loop = ClosedLoop(config, backend=backend)
+            loop = new_loop()
     return {
+        "walk": walk,
         "backend": backend,
         "ticks": num_ticks,
         "failures": failures,
@@ -138,11 +163,16 @@ def run_bench(
     for robot in robots or known_robots():
         config = load_robot(robot)
         rows = [bench_ismpc(config, name, ticks) for name in names]
+        turning = [
+            bench_ismpc(config, config.qp_backend, ticks, velocity, yaw_rate, walk)
+            for walk, (velocity, yaw_rate) in turning_walks(config).items()
+        ]
         report["ismpc"][robot] = {
             "sampling_time_s": config.sampling_time_s,
             "horizon_steps": config.horizon_steps,
             "package_backend": config.qp_backend,
             "rows": rows,
+            "turning_rows": turning,
         }
         report.setdefault("sta", {})[robot] = bench_sta(config, ticks)
         spec = get_robot(robot)
@@ -180,9 +210,19 @@ def format_report(report: dict[str, Any]) -> str:
                 f"{row['total']['median_us']:>9.1f}us{row['total']['p99_us']:>9.1f}us"
                 f"{ratio:>7.1f}x" + (f"  ({row['failures']} failures)" if row["failures"] else "")
             )
+        for row in entry.get("turning_rows", []):
+            ratio = row["total"]["median_us"] / base["total"]["median_us"]
+            lines.append(
+                f"  {row['walk'] + ':':<16}"
+                f"{row['build']['median_us']:>9.1f}us{row['build']['p99_us']:>9.1f}us"
+                f"{row['solve']['median_us']:>9.1f}us{row['solve']['p99_us']:>9.1f}us"
+                f"{row['total']['median_us']:>9.1f}us{row['total']['p99_us']:>9.1f}us"
+                f"{ratio:>7.1f}x" + (f"  ({row['failures']} failures)" if row["failures"] else "")
+            )
         lines.append(
             f"  ({base['ticks']} receding-horizon ticks per row; ratio = total median "
-            f"over the package backend's; * = package backend)"
+            f"over the package backend's forward walk; * = package backend; the turning "
+            f"walks run the package backend)"
         )
         lines.append("")
     for robot, entry in report.get("sta", {}).items():
