@@ -16,6 +16,16 @@ single support duration of the current step are kept).
 A finite plan's standing footstep is fixed (IS-MPC does not move it): its ramp contributes its
 increment times H(0), in the bound and the tail alike, like the current ramp.
 
+Turning (doc/turning.md): with footsteps of different yaws the true region is a convex polygon,
+no longer a box. F is then replaced by a box inside it, in the frame of the support footstep
+(theta_0): every rotated ZMP region and kinematic box is replaced by the largest box aligned
+with that frame, centered alike, that fits inside it (a scale kappa of the box, inner_box_scale),
+and the per-axis closed form runs on these boxes (per-footstep kinematic extremes, per-step ZMP
+half-sizes). Each trajectory Prop. 1's sufficiency proof builds for the inner boxes satisfies
+the rotated constraints, so the box is inside the true region; with every yaw equal it is the
+true region. FeasibilityCoefficients.frame_yaw_rad says the frame of the bounds (0: the world).
+A straight plan takes the paper's closed form, unchanged.
+
 Any finite plan and time give finite coefficients or a PlanError: timings or distances so far
 out that the closed form overflows (e^{eta t} beyond the floats) are refused, never returned as
 inf or NaN.
@@ -45,6 +55,8 @@ class FeasibilityCoefficients:
         alpha, beta, gamma: shape (4,), rows (x_u^m, x_u^M, y_u^m, y_u^M) [m].
         delta_lambda: the plan's own time-to-step exp(-eta (t_s^1 - t_k)).
         in_double_support: which form (14)-(15) or (16)-(17) applies.
+        frame_yaw_rad: the bounds are on R(frame_yaw)^T (x_u, y_u) [rad]: 0 (the world) for a
+            straight plan, the support footstep's yaw for a plan with yaws.
 
     """
 
@@ -53,6 +65,15 @@ class FeasibilityCoefficients:
     gamma: np.ndarray
     delta_lambda: float
     in_double_support: bool
+    frame_yaw_rad: float = 0.0
+
+    def in_frame(self, xu: float, yu: float) -> tuple[float, float]:
+        """(x_u, y_u) [m] in the frame of the bounds (as given when it is the world's)."""
+        yaw = self.frame_yaw_rad
+        if yaw == 0.0:
+            return xu, yu
+        c, s = math.cos(yaw), math.sin(yaw)
+        return c * xu + s * yu, c * yu - s * xu
 
     def bounds(self, delta_lambda: float | None = None) -> np.ndarray:
         """Bounds (x_u^m, x_u^M, y_u^m, y_u^M) of F^k at a time-to-step (default: the plan's).
@@ -72,10 +93,14 @@ class FeasibilityCoefficients:
 
 @dataclass(frozen=True)
 class LinearBounds:
-    """Bounds of F_est: alpha_bar Delta lambda + gamma_bar, rows as in BOUND_ROWS."""
+    """Bounds of F_est: alpha_bar Delta lambda + gamma_bar, rows as in BOUND_ROWS.
+
+    frame_yaw_rad: the frame of the bounds, as FeasibilityCoefficients.frame_yaw_rad [rad].
+    """
 
     alpha_bar: Sequence[float]
     gamma_bar: Sequence[float]
+    frame_yaw_rad: float = 0.0
 
     def bounds(self, delta_lambda: float) -> np.ndarray:
         """Bounds (x_u^m, x_u^M, y_u^m, y_u^M) of F_est at a time-to-step."""
@@ -136,18 +161,101 @@ def feasibility_coefficients(
     return coefficients
 
 
+def _box_reach(angles: Sequence[float], hx: float, hy: float) -> tuple[float, float]:
+    """max over the angles of |c| hx + |s| hy and of |s| hx + |c| hy (c, s of each angle)."""
+    reach_x = reach_y = 0.0
+    for a in angles:
+        c, s = abs(math.cos(a)), abs(math.sin(a))
+        reach_x = max(reach_x, c * hx + s * hy)
+        reach_y = max(reach_y, s * hx + c * hy)
+    return reach_x, reach_y
+
+
+def inner_box_scale(from_rad: float, to_rad: float, hx: float, hy: float) -> float:
+    """kappa, the scale of the frame's box (hx, hy) that fits in its turns between two angles.
+
+    The box [-kappa hx, kappa hx] x [-kappa hy, kappa hy] of the reference frame fits inside
+    every box R(phi) [-hx, hx] x [-hy, hy], phi between from_rad and to_rad [rad]. It fits in
+    R(phi) B iff kappa (|c| hx + |s| hy) <= hx and kappa (|s| hx + |c| hy) <= hy (its corners
+    read in the rotated frame). Each left-hand side is A cos(phi - phi_0) on a quadrant, so its
+    maximum over the interval is at an end or at a critical angle +-atan2(hy, hx) (resp.
+    +-atan2(hx, hy)) + k pi inside it: all are evaluated. The interval is the shorter arc
+    (|to - from| < pi).
+    """
+    lo, hi = min(from_rad, to_rad), max(from_rad, to_rad)
+    angles = [lo, hi]
+    for critical in (math.atan2(hy, hx), math.atan2(hx, hy)):
+        for base in (critical, -critical):
+            k = math.ceil((lo - base) / math.pi)
+            while base + k * math.pi <= hi:
+                angles.append(base + k * math.pi)
+                k += 1
+    reach_x, reach_y = _box_reach(angles, hx, hy)
+    return min(hx / reach_x, hy / reach_y, 1.0)
+
+
+def sliding_region_scale(
+    from_rad: float, to_rad: float, frame_rad: float, hx: float, hy: float
+) -> float:
+    """kappa of a step: the frame's box kappa (hx, hy) fits in its ZMP region at every time.
+
+    Over the double support the region is the box (1 - sigma) R_a + sigma R_b = s R(psi) of
+    half-size (hx, hy) (ismpc.py), psi on the arc from theta_a to theta_b and s >= cos(dtheta /
+    2); then the box of footstep b. Relative to the frame: the inner_box_scale of that arc,
+    times cos(dtheta / 2).
+    """
+    turn = to_rad - from_rad
+    return math.cos(0.5 * turn) * inner_box_scale(from_rad - frame_rad, to_rad - frame_rad, hx, hy)
+
+
+class InnerBoxes:
+    """The inner, frame-aligned boxes of a plan with yaws (see the module's docstring)."""
+
+    def __init__(self, plan: FootstepPlan, config: RobotConfig) -> None:
+        yaws = plan.yaws_rad.tolist()
+        frame = self.frame_yaw_rad = yaws[1]
+        c, s = math.cos(frame), math.sin(frame)
+        #: positions in the frame, R(theta_0)^T p
+        self.positions = [[c * x + s * y, c * y - s * x] for x, y in plan.positions_in_world]
+        hzx, hzy = 0.5 * config.footprint_x_m, 0.5 * config.footprint_y_m
+        hkx, hky = 0.5 * config.admissible_x_m, 0.5 * config.admissible_y_m
+        ell = config.foot_separation_m
+        sides = plan.sides.tolist()
+        n = len(yaws)
+        #: per row i (the step of footstep j = i - 1, from ramp i on): ZMP half-sizes
+        self.zmp = [(hzx, hzy)] + [
+            tuple(
+                sliding_region_scale(yaws[i - 1], yaws[i], frame, hzx, hzy) * h for h in (hzx, hzy)
+            )
+            for i in range(1, n)
+        ]
+        #: per row i >= 2: the kinematic box of footstep j = i - 1 in the frame, as the
+        #: extremes (x_lo, x_hi, y_lo, y_hi) of its step from footstep j - 1
+        self.kinematic: list[tuple[float, float, float, float]] = [(0.0,) * 4] * 2
+        for i in range(2, n):
+            phi = yaws[i - 1] - frame
+            kappa = inner_box_scale(phi, phi, hkx, hky)
+            nominal = sides[i] * ell
+            nx, ny = -math.sin(phi) * nominal, math.cos(phi) * nominal
+            kx, ky = kappa * hkx, kappa * hky
+            self.kinematic.append((nx - kx, nx + kx, ny - ky, ny + ky))
+
+
 def _coefficients(t_s: float, plan: FootstepPlan, config: RobotConfig) -> FeasibilityCoefficients:
     eta = config.eta
     horizon = config.horizon_s
     decay = math.exp(-eta * horizon)
     landings = plan.landing_times_s.tolist()
     ds_ends = plan.ds_end_times_s.tolist()
-    positions = plan.positions_in_world.tolist()
+    inner = InnerBoxes(plan, config) if plan.has_yaw else None
+    positions = plan.positions_in_world.tolist() if inner is None else inner.positions
     sides = plan.sides.tolist()
     t1 = landings[2] - t_s
     in_ds = t_s < ds_ends[1]
     hzx, hzy = 0.5 * config.footprint_x_m, 0.5 * config.footprint_y_m
     hkx, hky = 0.5 * config.admissible_x_m, 0.5 * config.admissible_y_m
+    if inner is not None:
+        hzx, hzy = inner.zmp[1]  # the current step's
     ell = config.foot_separation_m
     x_prev, y_prev = positions[0]
     # the standing footstep, fixed, when it is a candidate (row index; 0: none)
@@ -166,6 +274,19 @@ def _coefficients(t_s: float, plan: FootstepPlan, config: RobotConfig) -> Feasib
             beyond_x += inc_x * weight
             beyond_y += inc_y * weight
             continue
+        if inner is not None and i > 1:
+            # the ZMP half-size switches from step j - 1's to step j's at t_s^j = t1 + a:
+            # eta int_{t_s^j}^{T_c} e^{-eta tau} d tau = Delta lambda e^{-eta a} - e^{-eta T_c}
+            switch = math.exp(-eta * a)
+            before, after = inner.zmp[i - 1], inner.zmp[i]
+            for row, change in (
+                (0, before[0] - after[0]),
+                (1, after[0] - before[0]),
+                (2, before[1] - after[1]),
+                (3, after[1] - before[1]),
+            ):
+                acc[row][0] += change * switch
+                acc[row][2] -= change * decay
         if i == 1 or i == standing:
             # the current ramp: the same in the bound and in the tail, H_0(0) only; over (and
             # fixed in time) in single support. The standing footstep is fixed as well.
@@ -176,8 +297,11 @@ def _coefficients(t_s: float, plan: FootstepPlan, config: RobotConfig) -> Feasib
             continue
         h0 = _ramp_tail_terms(eta, 0.0, t1, a, b, width)
         ht = _ramp_tail_terms(eta, horizon, t1, a, b, width)
-        nominal_y = sides[i] * ell
-        extremes = (-hkx, hkx, nominal_y - hky, nominal_y + hky)  # D_j of (8)-(11)
+        if inner is None:
+            nominal_y = sides[i] * ell
+            extremes = (-hkx, hkx, nominal_y - hky, nominal_y + hky)  # D_j of (8)-(11)
+        else:
+            extremes = inner.kinematic[i]
         for row in range(4):
             d = extremes[row]
             inc = inc_x if row < 2 else inc_y
@@ -194,7 +318,12 @@ def _coefficients(t_s: float, plan: FootstepPlan, config: RobotConfig) -> Feasib
         acc[row][2] += constants[row] * (1.0 - decay) + bases[row] * decay
     table = np.array(acc)
     return FeasibilityCoefficients(
-        table[:, 0], table[:, 1], table[:, 2], math.exp(-eta * t1), in_ds
+        table[:, 0],
+        table[:, 1],
+        table[:, 2],
+        math.exp(-eta * t1),
+        in_ds,
+        0.0 if inner is None else inner.frame_yaw_rad,
     )
 
 
@@ -258,4 +387,4 @@ def conservative_estimate(
         delta_lambda_min,
         delta_lambda_max,
     )
-    return LinearBounds(np.array(alpha_bar), np.array(gamma_bar))
+    return LinearBounds(np.array(alpha_bar), np.array(gamma_bar), coefficients.frame_yaw_rad)

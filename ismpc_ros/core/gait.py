@@ -515,3 +515,41 @@ class GaitSchedule:
         ]
         self._plan = retimed  # what _make_plan would now build
         return shift
+
+
+def twist_footsteps(
+    config: RobotConfig,
+    velocity_mps: tuple[float, float],
+    yaw_rate_rad_s: float,
+    num_steps: int,
+    first_support_side: int = RIGHT,
+) -> list[CandidateFootstep]:
+    """The first num_steps footsteps j = 1.. of a walk from rest at a constant twist.
+
+    The velocity (vx, vy) [m/s] and yaw rate [rad/s] are in the robot's base frame, as for
+    VelocityFootstepGenerator, from GaitSchedule.standing_start; given to ClosedLoop as its
+    footstep_plan (or follow_plan), the walk ends standing after them.
+    """
+    generator = VelocityFootstepGenerator(config, velocity_mps, yaw_rate_rad_s)
+    last = GaitSchedule.standing_start(config, first_support_side=first_support_side).support
+    out = []
+    for _ in range(int(num_steps)):
+        last = generator.following(last)
+        out.append(last)
+    return out
+
+
+def turn_in_place_footsteps(
+    config: RobotConfig, angle_rad: float, first_support_side: int = RIGHT
+) -> list[CandidateFootstep]:
+    """Footsteps that turn a robot at rest by angle_rad [rad] on the spot (positive: left).
+
+    The fewest steps within max_step_yaw_rad, each turning by the same amount; the finite plan
+    closes with the other foot parallel to the last one, so both feet end at the angle.
+    """
+    limit = config.max_step_yaw_rad
+    if not (math.isfinite(angle_rad) and limit > 0.0):
+        raise PlanError(f"cannot turn by {angle_rad!r} rad with max_step_yaw_rad = {limit:g}")
+    steps = max(int(math.ceil(abs(angle_rad) / limit - 1e-12)), 1)
+    yaw_rate = angle_rad / (steps * config.step_duration_s)
+    return twist_footsteps(config, (0.0, 0.0), yaw_rate, steps, first_support_side)

@@ -175,6 +175,9 @@ class StepTimingAdapter:
     ) -> tuple[StaProblem, LinearBounds, float]:
         """Set up QP-STA at t_s; also returns F_est and eps_t [s].
 
+        When the plan turns, F_est and the feasibility rows are in the support footstep's frame
+        (FeasibilityCoefficients.frame_yaw_rad): (x_u, y_u) is read in it.
+
         Raises:
             PlanError: the bounds of F overflow (or are not finite) for this plan and state.
 
@@ -194,7 +197,8 @@ class StepTimingAdapter:
             lin_hi,
         )
         (xc, xv, _), (yc, yv, _) = state.tolist()
-        xu, yu = xc + xv / cfg.eta, yc + yv / cfg.eta
+        # in the frame of F's bounds: the world, or the support footstep's when turning
+        xu, yu = coefficients.in_frame(xc + xv / cfg.eta, yc + yv / cfg.eta)
         ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
         # lower bounds: ab dl + gb + eps <= xu ; upper bounds: xu <= ab dl + gb - eps
         problem = StaProblem(
@@ -208,7 +212,7 @@ class StepTimingAdapter:
             raise PlanError(
                 f"at t = {t_s!r} s QP-STA's data overflow (the plan or the state is too far out)"
             )
-        return problem, LinearBounds(ab, gb), eps_t
+        return problem, LinearBounds(ab, gb, coefficients.frame_yaw_rad), eps_t
 
     def adapt(
         self, t_s: float, plan: FootstepPlan, state: np.ndarray, context: TimingContext
@@ -237,6 +241,7 @@ class StepTimingAdapter:
     ) -> TimingDecision:
         eta = self.config.eta
         problem, estimate, eps_t = self.problem(t_s, plan, state, context)
+        frame_yaw = estimate.frame_yaw_rad
         following = None
         started = time.perf_counter()
         solution = solve_sta(problem)
@@ -279,6 +284,8 @@ class StepTimingAdapter:
             and _all_finite(v for v in report.values() if isinstance(v, float))
         ):
             raise PlanError(f"at t = {t_s!r} s the chosen timing overflows")
+        if frame_yaw != 0.0:
+            report["feasibility_frame_yaw_rad"] = frame_yaw  # the frame of xu_min .. yu_max
         if rule_time_s is not None:
             report["sta_following_step_time_s"] = rule_time_s
         following_step_s = None
@@ -336,10 +343,12 @@ class StepTimingAdapter:
         def violation(duration_s: float) -> float:
             retimed = plan.retimed(landing_s, in_ds, timing(duration_s))
             try:
-                lo_x, hi_x, lo_y, hi_y = feasibility_coefficients(t_s, retimed, cfg).bounds()
+                coefficients = feasibility_coefficients(t_s, retimed, cfg)
+                lo_x, hi_x, lo_y, hi_y = coefficients.bounds()
             except PlanError:
                 return math.inf  # beyond what the bounds can represent: never chosen
-            return max(lo_x + ex - xu, xu - hi_x + ex, lo_y + ey - yu, yu - hi_y + ey)
+            px, py = coefficients.in_frame(xu, yu)
+            return max(lo_x + ex - px, px - hi_x + ex, lo_y + ey - py, py - hi_y + ey)
 
         shortest = cfg.step_duration_min_s
         longest = cfg.step_duration_max_s
