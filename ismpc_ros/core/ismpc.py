@@ -406,14 +406,18 @@ class IsMpc:
         a, tril = structure.a, structure.tril
         r1, r2 = 2, 2 + c
         k0, k1 = 2 * c, 2 * c + cap
+        # rows [M^T]: [mc L, ms L, -mc W, -ms W] and [-ms L, mc L, ms W, -mc W]; each product
+        # once, the other block a copy or its negative (cheaper than a product)
+        r3 = r2 + c
         np.multiply(mc[:, None], tril, out=a[r1:r2, :c])
         np.multiply(ms[:, None], tril, out=a[r1:r2, c:k0])
-        np.multiply(-mc[:, None], weights, out=a[r1:r2, k0:k1])
-        np.multiply(-ms[:, None], weights, out=a[r1:r2, k1:])
-        np.multiply(-ms[:, None], tril, out=a[r2 : r2 + c, :c])
-        np.multiply(mc[:, None], tril, out=a[r2 : r2 + c, c:k0])
-        np.multiply(ms[:, None], weights, out=a[r2 : r2 + c, k0:k1])
-        np.multiply(-mc[:, None], weights, out=a[r2 : r2 + c, k1:])
+        a[r2:r3, c:k0] = a[r1:r2, :c]
+        np.negative(a[r1:r2, c:k0], out=a[r2:r3, :c])
+        np.multiply(ms[:, None], weights, out=a[r2:r3, k0:k1])
+        np.multiply(mc[:, None], weights, out=a[r1:r2, k0:k1])
+        np.negative(a[r1:r2, k0:k1], out=a[r1:r2, k0:k1])
+        a[r2:r3, k1:] = a[r1:r2, k0:k1]
+        np.negative(a[r2:r3, k0:k1], out=a[r1:r2, k1:])
 
         lower, upper = structure.lower, structure.upper
         hzx, hzy = self._half_zmp[0, 0], self._half_zmp[1, 0]
@@ -522,6 +526,8 @@ class _CoupledStructure:
         )
         self.backend = make_backend(mpc.backend_name, hessian, m, num_equalities=2)
         self.kin_rows = slice(2 + 2 * c, m)
+        #: the turning data whose kinematic block A holds
+        self.kinematics_of: _TurningData | None = None
 
 
 class _TurningData:
@@ -632,10 +638,13 @@ class _PlanCache:
 
     def turning(self, mpc: IsMpc) -> _TurningData:
         """The coupled QP's per-plan data (built at the first coupled tick of the plan)."""
+        structure = mpc._coupled
         if self._turning is None:
             self._turning = _TurningData(self.plan, self, mpc)
-        else:
-            mpc._coupled.a[mpc._coupled.kin_rows, 2 * mpc._c :] = self._turning.block
+            structure.kinematics_of = self._turning
+        elif structure.kinematics_of is not self._turning:  # another plan's are in A
+            structure.a[structure.kin_rows, 2 * mpc._c :] = self._turning.block
+            structure.kinematics_of = self._turning
         return self._turning
 
     def _tail_suffix(self, first: int) -> tuple[float, float]:
