@@ -129,6 +129,24 @@ class NaoSimNode(Node):
         accel = f(self, "imu_accel_noise_mps2", 0.0, 0.0, 100.0, "accelerometer noise std")
         orientation = f(self, "imu_orientation_noise_rad", 0.0, 0.0, 1.0, "orientation noise")
         seed = int(declare_parameter(self, "seed", 0, "seed of the IMU noise", 0, 2**31 - 1))
+        joint_noise = f(self, "joint_noise_rad", 0.0, 0.0, 1.0, "joint angle noise std [rad]")
+        mass_scale = f(
+            self, "mass_scale", 1.0, 0.5, 2.0, "model error: the links' masses scaled by this"
+        )
+        com_offset = declare_parameter(
+            self,
+            "com_offset_m",
+            [0.0, 0.0, 0.0],
+            "model error: the whole-body CoM moved by this, torso frame [m]",
+        )
+        noise_per_instant = bool(
+            declare_parameter(
+                self,
+                "noise_per_instant",
+                False,
+                "draw each instant's sensor noise from (seed, instant): the offline loop's noise",
+            )
+        )
         mass = f(self, "pendulum_mass_kg", 0.0, 0.0, 100.0, "pendulum bob mass (0: none)")
         length = f(self, "pendulum_length_m", 0.5, 0.05, 5.0, "pendulum length [m]")
         angle = f(self, "pendulum_angle_deg", 30.0, 0.1, 90.0, "pendulum release angle [deg]")
@@ -248,6 +266,10 @@ class NaoSimNode(Node):
                 accel_noise_mps2=accel,
                 orientation_noise_rad=orientation,
                 seed=seed,
+                mass_scale=mass_scale,
+                com_offset_m=tuple(float(v) for v in com_offset),
+                joint_noise_rad=joint_noise,
+                noise_per_instant=noise_per_instant,
             )
             pendulum = None
             if mass > 0.0:

@@ -258,6 +258,9 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             "left_body",
             "right_body",
             "sta_shift",
+            "candidate_landing",
+            "support_side",
+            "sta_status",
         )
     }
     commands: dict[str, list] = {k: [] for k in ("t", "com_error", "joint_error")}
@@ -331,6 +334,9 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             ("left_body", body.sole_pose(0)[0]),
             ("right_body", body.sole_pose(1)[0]),
             ("sta_shift", record["adapted_next_landing_s"] - record["candidate_next_landing_s"]),
+            ("candidate_landing", record["candidate_next_landing_s"]),
+            ("support_side", side),
+            ("sta_status", record.get("sta_status", "")),
         ):
             ticks[name].append(value)
         predicted = loop.state[:, 0].copy()

@@ -50,6 +50,8 @@ from ..core.errors import IsmpcError
 _FLOOR_BITS, _SOLE_BITS, _TORSO_BITS, _BOB_BITS = 1, 2, 4, 8
 _PARK_POSITION_M = (0.0, 0.0, 50.0)  # where the pendulum rig waits, far from everything
 _OPEN_ENDED_S = 1e9  # the duration of a wrench that lasts until the next change [s]
+#: the largest model error on the whole-body CoM, per axis (SimOptions.com_offset_m) [m]
+MAX_COM_OFFSET_M = 0.05
 
 
 class BodyError(IsmpcError, ValueError):
@@ -185,6 +187,18 @@ class SimOptions:
             rotation vector applied to the measured quaternion).
         seed: seed of the noise generator (reset restarts it).
         integrator: MuJoCo integrator name ("implicitfast", "implicit", "Euler", "RK4").
+        mass_scale: a model error: every link's mass and inertia scaled by this (the
+            pendulum's bob excluded; 1: the URDF's).
+        com_offset_m: a model error: the whole-body centre of mass moved by this, in the root
+            link frame [m], by moving the root link's own centre of mass by
+            com_offset_m * total mass / root mass ((0, 0, 0): the URDF's).
+        joint_noise_rad: standard deviation of the noise on the measured joint angles [rad]
+            (the encoders; drawn after the IMU's, from the same generator).
+        noise_per_instant: draw an observation's noise from a generator seeded with
+            (seed, physics step index) instead of the one sequence: the noise of an instant
+            then does not depend on how often or where else the body was observed (a node that
+            also observes between sensor packets, or offers an instant again, sees the noise
+            an offline loop sees at the same instants).
 
     """
 
@@ -200,6 +214,10 @@ class SimOptions:
     orientation_noise_rad: float = 0.0
     seed: int = 0
     integrator: str = "implicitfast"
+    mass_scale: float = 1.0
+    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    joint_noise_rad: float = 0.0
+    noise_per_instant: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.timestep_s) and 1e-5 <= self.timestep_s <= 0.002):
@@ -208,10 +226,25 @@ class SimOptions:
             raise BodyError("friction", self.friction, "must be a finite number >= 0")
         if self.condim not in (1, 3, 4, 6):
             raise BodyError("condim", self.condim, "must be 1, 3, 4 or 6")
-        for name in ("gyro_noise_radps", "accel_noise_mps2", "orientation_noise_rad"):
+        for name in (
+            "gyro_noise_radps",
+            "accel_noise_mps2",
+            "orientation_noise_rad",
+            "joint_noise_rad",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise BodyError(name, value, "must be a finite number >= 0")
+        if not (math.isfinite(self.mass_scale) and 0.5 <= self.mass_scale <= 2.0):
+            raise BodyError("mass_scale", self.mass_scale, "must be in [0.5, 2]")
+        if len(self.com_offset_m) != 3 or not all(
+            math.isfinite(v) and abs(v) <= MAX_COM_OFFSET_M for v in self.com_offset_m
+        ):
+            raise BodyError(
+                "com_offset_m",
+                self.com_offset_m,
+                f"must be three finite numbers within +-{MAX_COM_OFFSET_M:g} m",
+            )
         if not hasattr(mujoco.mjtIntegrator, f"mjINT_{self.integrator.upper()}"):
             raise BodyError("integrator", self.integrator, "not a MuJoCo integrator")
 
@@ -471,6 +504,8 @@ class MujocoBody:
         if root is None or root.parent.name != "world":
             raise BodyError("root_link", c.root_link, "is not the URDF's root after cleaning")
         root.add_freejoint(name="root")
+        if o.mass_scale != 1.0 or any(o.com_offset_m):
+            self._model_errors(spec, root)
         for name in self.driven:
             servo = c.servos[name]
             joint = spec.joint(name)
@@ -577,6 +612,22 @@ class MujocoBody:
             bob.contype, bob.conaffinity = _BOB_BITS, _TORSO_BITS
             bob.condim = 3
             bob.friction = [0.3, 0.005, 1e-4]
+
+    def _model_errors(self, spec: mujoco.MjSpec, root: mujoco.MjsBody) -> None:
+        """Scale the links' masses and inertias, move the whole-body CoM (SimOptions)."""
+        o = self.options
+        links = [body for body in spec.bodies if body.name != "world"]  # no pendulum yet
+        for body in links:
+            body.mass = body.mass * o.mass_scale
+            if np.all(np.isfinite(body.fullinertia)):
+                body.fullinertia = np.asarray(body.fullinertia) * o.mass_scale
+            else:
+                body.inertia = np.asarray(body.inertia) * o.mass_scale
+        if any(o.com_offset_m):
+            total = sum(body.mass for body in links)
+            if root.mass <= 0.0:
+                raise BodyError("com_offset_m", o.com_offset_m, "the root link has no mass")
+            root.ipos = np.asarray(root.ipos) + np.asarray(o.com_offset_m) * total / root.mass
 
     def _index(self) -> None:
         m = self.model
@@ -1044,18 +1095,23 @@ class MujocoBody:
         quat = sd[self._s["imu_quat"]].copy()
         gyro = sd[self._s["imu_gyro"]].copy()
         accel = sd[self._s["imu_accel"]].copy()
+        rng = self._rng
+        if o.noise_per_instant:
+            rng = np.random.default_rng((o.seed, int(round(d.time / o.timestep_s))))
         if o.orientation_noise_rad > 0.0:
             delta = np.zeros(4)
             mujoco.mju_axisAngle2Quat(
-                delta, *_axis_angle(self._rng.normal(0.0, o.orientation_noise_rad, 3))
+                delta, *_axis_angle(rng.normal(0.0, o.orientation_noise_rad, 3))
             )
             out = np.zeros(4)
             mujoco.mju_mulQuat(out, quat, delta)
             quat = out
         if o.gyro_noise_radps > 0.0:
-            gyro = gyro + self._rng.normal(0.0, o.gyro_noise_radps, 3)
+            gyro = gyro + rng.normal(0.0, o.gyro_noise_radps, 3)
         if o.accel_noise_mps2 > 0.0:
-            accel = accel + self._rng.normal(0.0, o.accel_noise_mps2, 3)
+            accel = accel + rng.normal(0.0, o.accel_noise_mps2, 3)
+        if o.joint_noise_rad > 0.0:
+            q = q + rng.normal(0.0, o.joint_noise_rad, q.size)
         com, com_velocity = self.com()
         return BodyObservation(
             t_s=float(d.time),

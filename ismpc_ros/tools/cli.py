@@ -57,6 +57,10 @@ MIN_REAL_TIME_FACTOR = 0.1
 MAX_REAL_TIME_FACTOR = 100.0
 #: heaviest pendulum bob of the demo [kg]
 MAX_PENDULUM_KG = 100.0
+#: the campaign's default push: the frontal push of doc/campaign.md's Sect. VII table [N s],
+#: a force on the torso for CAMPAIGN_PUSH_DURATION_S [s]
+CAMPAIGN_IMPULSE_NS = 2.4
+CAMPAIGN_PUSH_DURATION_S = 0.04
 
 
 class UsageError(ValueError):
@@ -317,6 +321,72 @@ def _parser() -> argparse.ArgumentParser:
         "--out", default="out/faults", metavar="DIR", help="where each fault's bag and logs go"
     )
     fl.add_argument("--json", metavar="OUT", help="also write the results as JSON")
+
+    cp = sub.add_parser(
+        "campaign",
+        help="push campaign on the simulated NAO: success rate against push size, with and "
+        "without STA (doc/campaign.md)",
+    )
+    cp.add_argument("--robot", default="nao", help="the robot with a body: nao (default)")
+    cp.add_argument(
+        "--trials", type=int, default=20, help="trials per push size and mode (default 20)"
+    )
+    cp.add_argument(
+        "--direction",
+        choices=("front", "back", "left", "right"),
+        default="front",
+        help="where the push pushes the robot: front = +x, the walking direction (default)",
+    )
+    size = cp.add_mutually_exclusive_group()
+    size.add_argument(
+        "--impulse",
+        type=float,
+        nargs="+",
+        metavar="NS",
+        help=f"push sizes [N s], a force on the torso for --push-duration (default "
+        f"{CAMPAIGN_IMPULSE_NS:g})",
+    )
+    size.add_argument(
+        "--pendulum",
+        type=float,
+        nargs="+",
+        metavar="X",
+        help="a pendulum strike instead: MASS [kg] LENGTH [m] ANGLE_DEG [ANGLE_DEG ...], one "
+        "push size per release angle",
+    )
+    cp.add_argument(
+        "--push-duration",
+        type=float,
+        default=CAMPAIGN_PUSH_DURATION_S,
+        metavar="S",
+        help=f"how long a force push lasts [s] (default {CAMPAIGN_PUSH_DURATION_S:g})",
+    )
+    cp.add_argument("--sta", choices=("on", "off", "both"), default="both")
+    cp.add_argument("--seed", type=int, default=0, help="the campaign seed (default 0)")
+    cp.add_argument(
+        "--engine",
+        choices=("graph", "offline"),
+        default="graph",
+        help="graph: the whole node graph per trial (default); offline: run_body_walk in "
+        "one process, the same loop, about 10x cheaper",
+    )
+    cp.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="parallel trials (default: the machine's cores)",
+    )
+    cp.add_argument(
+        "--no-model-errors",
+        action="store_true",
+        help="the nominal body: no mass, CoM, friction or sensor errors (the push phase "
+        "still drawn)",
+    )
+    cp.add_argument(
+        "--keep-bags", action="store_true", help="graph engine: keep every trial's bag and logs"
+    )
+    cp.add_argument("--out", default="out/campaign", metavar="DIR")
+    cp.add_argument("--json", metavar="OUT", help="also write the report as JSON here")
     return parser
 
 
@@ -754,6 +824,51 @@ def _faults(args: argparse.Namespace) -> int:
     )
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    from ..research.campaign import (
+        NO_MODEL_ERRORS,
+        CampaignSpec,
+        ModelErrorRanges,
+        format_summary,
+        run_campaign,
+        write_outputs,
+    )
+
+    load_robot(args.robot)
+    pendulum = None
+    angles: tuple[float, ...] = ()
+    if args.pendulum is not None:
+        if len(args.pendulum) < 3:
+            raise ConfigError(
+                "pendulum", args.pendulum, "MASS LENGTH ANGLE_DEG [ANGLE_DEG ...] expected"
+            )
+        pendulum = (float(args.pendulum[0]), float(args.pendulum[1]))
+        angles = tuple(float(a) for a in args.pendulum[2:])
+    impulses = tuple(args.impulse) if args.impulse else (CAMPAIGN_IMPULSE_NS,)
+    spec = CampaignSpec(
+        robot=args.robot,
+        direction=args.direction,
+        impulses_ns=impulses,
+        push_duration_s=args.push_duration,
+        pendulum=pendulum,
+        pendulum_angles_deg=angles,
+        sta_modes={"on": (True,), "off": (False,), "both": (True, False)}[args.sta],
+        trials=args.trials,
+        seed=check_count("seed", args.seed, 0, 2**31 - 1),
+        engine=args.engine,
+        workers=check_count("workers", args.workers, 1, MAX_WORKERS),
+        model_errors=NO_MODEL_ERRORS if args.no_model_errors else ModelErrorRanges(),
+        keep_bags=args.keep_bags,
+        out_dir=str(output_directory(args.out)),
+    )
+    json_out = output_file("json", args.json)
+    report = run_campaign(spec)
+    paths = write_outputs(report, spec.out_dir, json_out)
+    print(format_summary(report))
+    print(f"wrote {', '.join(paths.values())}")
+    return 0
+
+
 COMMANDS = {
     "simulate": _simulate,
     "sweep": _sweep,
@@ -763,6 +878,7 @@ COMMANDS = {
     "figures": _figures,
     "bench": _bench,
     "faults": _faults,
+    "campaign": _campaign,
 }
 
 
