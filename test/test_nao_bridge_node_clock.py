@@ -57,11 +57,25 @@ def reference(t_ns: int) -> bytes:
     )
 
 
-def packet():
-    """One joint_states message, whose content does not matter here."""
+def packet(stamp_ns: int = 0):
+    """One joint_states message stamped stamp_ns, whose angles do not matter here."""
     from sensor_msgs.msg import JointState
 
-    return JointState(name=["LKneePitch"], position=[0.5])
+    msg = JointState(name=["LKneePitch"], position=[0.5])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    return msg
+
+
+def moving_reference(t_ns: int) -> bytes:
+    """A reference whose CoM moves along x at 0.1 m/s, at 0 at WALL_NS, serialized."""
+    now, nxt = STANDING.copy(), STANDING.copy()
+    now[0, 0] = (t_ns - WALL_NS) * 1e-10
+    nxt[0, 0] = (t_ns + DELTA_NS - WALL_NS) * 1e-10
+    velocities = np.zeros((4, 3))
+    velocities[0, 0] = 0.1
+    return reference_to_cdr(
+        ReferenceSample(t_ns, DELTA_NS * 1e-9, now, velocities, nxt, velocities)
+    )
 
 
 @pytest.fixture
@@ -100,41 +114,47 @@ def statuses(node) -> list:
     return [s for msg in sent(node, "/diagnostics") for s in msg.status]
 
 
-def test_each_joint_states_packet_gets_the_command_of_the_latest_due_instant(bridge, monkeypatch):
-    """On the wall clock: one command per packet, the latest instant's; the timer as fallback."""
+def test_each_joint_states_packet_is_answered_with_the_targets_of_the_next_cycle(
+    bridge, monkeypatch
+):
+    """On the wall clock: one command per packet, stamped as it, aimed a cycle later.
+
+    The packets' own rhythm, jitter included, times the commands (none skipped, none given
+    twice); the timer is the fallback when they stop.
+    """
     from ismpc_ros.nodes import nao_bridge_node
 
     monkeypatch.setattr(nao_bridge_node, "JOINT_STATES_PACE_S", 1e9)  # packets stay fresh
     clock = SetClock(WALL_NS)
     bridge.get_clock = lambda: clock
     period = bridge.bridge.period_ns
-    bridge.on_joint_states(packet())  # the robot is there; nothing to command yet
+    bridge.on_joint_states(packet(WALL_NS))  # the robot is there; nothing to command yet
+    assert sent(bridge, "/joint_commands") == []
     start = WALL_NS - 2 * DELTA_NS
-    for k in range(4):  # [now - 100 ms, now + 100 ms]
-        bridge.on_reference(reference(start + k * DELTA_NS))
+    for k in range(5):  # [now - 100 ms, now + 150 ms]
+        bridge.on_reference(moving_reference(start + k * DELTA_NS))
     assert sent(bridge, "/joint_commands") == []  # references wait for the next packet
-    bridge.on_joint_states(packet())
-    commands = sent(bridge, "/joint_commands")
-    assert [time_to_ns(c.header.stamp) for c in commands] == [WALL_NS // period * period]
-    stiffness = sent(bridge, "/joint_stiffnesses")
-    assert [s.header.stamp for s in stiffness] == [commands[0].header.stamp]
-    first = -(-start // period) * period
-    assert bridge.superseded_commands == (WALL_NS // period * period - first) // period
-    clock.t_ns += 3 * period
-    bridge.on_joint_states(packet())
-    commands = sent(bridge, "/joint_commands")
-    assert [time_to_ns(c.header.stamp) for c in commands] == [clock.t_ns // period * period]
-    bridge.on_joint_states(packet())  # nothing new is due: nothing sent
+    stamps = [WALL_NS + 3_000_000, WALL_NS + 16_000_000, WALL_NS + 25_000_000]  # jittered
+    for stamp in stamps:
+        clock.t_ns = stamp + 1_000_000
+        bridge.on_joint_states(packet(stamp))
+        commands = sent(bridge, "/joint_commands")
+        assert [time_to_ns(c.header.stamp) for c in commands] == [stamp]
+        # the CoM target is the reference's at the packet's stamp plus one LoLA cycle
+        target = bridge.bridge.last_command.targets[0]
+        assert target[0] == pytest.approx((stamp + period - WALL_NS) * 1e-10, abs=1e-9)
+        stiffness = sent(bridge, "/joint_stiffnesses")
+        assert [s.header.stamp for s in stiffness] == [commands[0].header.stamp]
+    assert bridge.superseded_commands == 0
     bridge.on_timer()  # the packets pace: the timer stands back
     assert sent(bridge, "/joint_commands") == []
     assert bridge.pacing() == "joint_states"
-    # no packet for a while: the timer sends every due command again
+    # no packet for a while: the timer sends every due grid command again
     bridge.joint_states_s = -float("inf")
-    latest = clock.t_ns // period * period
-    clock.t_ns += 2 * period
+    clock.t_ns = WALL_NS + 60_000_000
     bridge.on_timer()
     commands = sent(bridge, "/joint_commands")
-    assert [time_to_ns(c.header.stamp) for c in commands] == [latest + period, latest + 2 * period]
+    assert commands and all(time_to_ns(c.header.stamp) % period == 0 for c in commands)
     assert bridge.pacing() == "timer"
 
 

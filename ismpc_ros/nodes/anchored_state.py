@@ -58,6 +58,7 @@ from .common import (
     TimedPlanDecoder,
     declare_float_parameter,
     declare_parameter,
+    declare_realtime_priority,
     declare_robot_config,
     declare_watchdog_periods,
 )
@@ -116,6 +117,7 @@ class AnchoredStateNode(ChainNode, ABC):
         """
         measured_input, timer_capable = self.measured_input, self.timer_capable
         self.config = declare_robot_config(self)
+        self.realtime_priority = declare_realtime_priority(self)
         gain = declare_float_parameter(
             self,
             "observer_gain",

@@ -65,6 +65,8 @@ NODE_PARAMETERS = frozenset(
         "extrapolate_s",
         # gait_generator_node
         "reference_preview_steps",
+        # the real-time path: nao_bridge_node and the state sources
+        "realtime_priority",
         "max_reference_clock_offset_s",
         # nao_sim_node
         "min_sensor_subscribers",
@@ -246,6 +248,36 @@ def _declare(node: Node, name: str, default: Any, descriptor: ParameterDescripto
     except Exception as exc:  # noqa: BLE001 - rclpy raises several types for bad values
         raise _fatal(node, f"parameter '{name}': {exc}") from None
     return node.get_parameter(name).value
+
+
+def declare_realtime_priority(node: Node) -> int:
+    """Declare ``realtime_priority`` and put the node's process under it (0: left alone).
+
+    SCHED_FIFO for every thread (nodes/realtime.py), for the nodes on the real-time path (the
+    bridge, the state sources). Refused (no CAP_SYS_NICE or rtprio limit): one WARN line, and
+    the node runs on at its normal priority. Returns the priority in effect (0: none).
+    """
+    from .realtime import MAX_PRIORITY, set_realtime_priority
+
+    priority = int(
+        declare_parameter(
+            node,
+            "realtime_priority",
+            0,
+            "SCHED_FIFO priority of this node's threads, for a robot's real-time path "
+            "(0: normal scheduling)",
+            0,
+            MAX_PRIORITY,
+        )
+    )
+    if priority == 0:
+        return 0
+    refused = set_realtime_priority(priority)
+    if refused is not None:
+        node.get_logger().warning(f"realtime_priority {priority}: {refused}; normal priority")
+        return 0
+    node.get_logger().info(f"real-time scheduling: SCHED_FIFO priority {priority}")
+    return priority
 
 
 def check_unknown_parameters(node: Node) -> None:

@@ -49,6 +49,7 @@ from .common import (
     CycleInputs,
     TimedPlanDecoder,
     declare_parameter,
+    declare_realtime_priority,
     declare_robot_config,
     declare_watchdog_periods,
     fallback_after_s,
@@ -79,6 +80,7 @@ class FootstepPlanNode(ChainNode):
 
         """
         self.config = declare_robot_config(self)
+        self.realtime_priority = declare_realtime_priority(self)
         self.wait_adapted = bool(
             declare_parameter(
                 self,

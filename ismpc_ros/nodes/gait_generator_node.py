@@ -54,6 +54,7 @@ from .common import (
     CycleInputs,
     TimedPlanDecoder,
     declare_parameter,
+    declare_realtime_priority,
     declare_robot_config,
     declare_watchdog_periods,
     fallback_after_s,
@@ -83,6 +84,7 @@ class GaitGeneratorNode(ChainNode):
 
         """
         self.config = declare_robot_config(self)
+        self.realtime_priority = declare_realtime_priority(self)
         self.markers_every = int(
             declare_parameter(
                 self, "markers_every", 10, "control cycles between RViz updates", 1, 100000
@@ -126,6 +128,9 @@ class GaitGeneratorNode(ChainNode):
         self.previews_dropped = 0
         self.candidate_cycles = 0  # cycles run on the candidate timing (STA gone)
         self.refused_join = False
+        #: the state of t = 0 came: the node knows the walk from its start (a state of a later
+        #: cycle that comes before cycle 0 has run is not a restart into a running walk)
+        self.started = False
         lifecycle_publisher = self.create_lifecycle_publisher
         self.pub_reference = lifecycle_publisher(MultiDOFJointTrajectory, "reference", CYCLE_QOS)
         self.pub_footsteps = lifecycle_publisher(Path, "footsteps", CYCLE_QOS)
@@ -219,7 +224,9 @@ class GaitGeneratorNode(ChainNode):
         stamp = self.walk.stamp(self.health, "com_state", msg, self.on_state)
         if stamp is None:
             return
-        if self.last_cycle_ns is None and stamp != 0:
+        if stamp == 0:
+            self.started = True  # the walk's first state: later ones may come before its cycle
+        if not self.started:
             if not self.refused_join:
                 self.refused_join = True
                 self.health.error(

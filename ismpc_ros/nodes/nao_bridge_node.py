@@ -109,6 +109,7 @@ from .common import (
     check_unknown_parameters,
     declare_float_parameter,
     declare_parameter,
+    declare_realtime_priority,
     declare_robot_config,
     declare_watchdog_periods,
 )
@@ -155,6 +156,7 @@ class NaoBridgeNode(ManagedNode):
         """
         check_unknown_parameters(self)
         self.config = declare_robot_config(self)
+        self.realtime_priority = declare_realtime_priority(self)
         declare = declare_float_parameter
         rate = declare(
             self,
@@ -456,13 +458,18 @@ class NaoBridgeNode(ManagedNode):
                 if command.t_ns == t_ns:
                     self.publish_command(command)
         self.last_clock_ns = t_ns
+        if self.paced_by_joint_states():
+            return  # the packets pace the commands
         self.flush(max(t_ns, self.get_clock().now().nanoseconds))
 
     def on_joint_states(self, msg: JointState) -> None:
         """Measured joint angles (nao_lola or naoqi_driver): a robot's packet, answered.
 
-        One command per packet, that of the latest due grid instant (in a stall, the hold);
-        a packet that cannot be read still paces.
+        One command per packet, stamped as the packet and holding the targets of one command
+        period later, when the robot applies it (LoLA takes a command at its next 12 ms
+        cycle): the commands follow the packets' own rhythm, jitter included, so that none is
+        skipped or given twice (the grid of the bridge's clock and the robot's cycle drift
+        apart). In a stall, the hold; a packet that cannot be read still paces.
         """
         if not self.active:
             return
@@ -475,13 +482,24 @@ class NaoBridgeNode(ManagedNode):
             if self.paced_by_joint_states():
                 self.hold()
             return
-        self.flush(latest_only=True)
+        if self.send_ahead:
+            return  # lock-step: the references send every instant's command
+        stamp_ns = time_to_ns(msg.header.stamp)
+        if stamp_ns <= 0 or (self.recent and stamp_ns <= self.recent[-1].t_ns):
+            stamp_ns = max(self.get_clock().now().nanoseconds, 1)
+        command = self.bridge.command_at(stamp_ns + self.bridge.period_ns, stamp_ns)
+        if command is None:
+            return
+        self.publish_command(command)
+        t_s = stamp_ns * 1e-9
+        if t_s - self.last_diag_s >= 1.0:
+            self.last_diag_s = t_s
+            self.publish_diagnostics(t_s)
 
     def paced_by_joint_states(self) -> bool:
-        """True on the wall clock while joint_states packets come (they pace the commands)."""
+        """True while joint_states packets come, unless lock-step (they pace the commands)."""
         return (
-            not self.get_clock().ros_time_is_active
-            and time.monotonic() - self.joint_states_s <= JOINT_STATES_PACE_S
+            not self.send_ahead and time.monotonic() - self.joint_states_s <= JOINT_STATES_PACE_S
         )
 
     def on_timer(self) -> None:

@@ -37,6 +37,7 @@ from .common import (
     CycleInputs,
     TimedPlanDecoder,
     declare_parameter,
+    declare_realtime_priority,
     declare_robot_config,
     declare_watchdog_periods,
 )
@@ -65,6 +66,7 @@ class StaNode(ChainNode):
 
         """
         self.config = declare_robot_config(self)
+        self.realtime_priority = declare_realtime_priority(self)
         enabled = bool(
             declare_parameter(
                 self, "sta_enabled", True, "adapt the step timing (false: candidates pass)"

@@ -8,8 +8,10 @@ the state estimator, and prints JSON, one record per run and a summary per varia
   stamping its packets in ROS time as nao_lola does and publishing no /clock, the estimator's
   timer the cycle source, the bridge following the latest reference's preview (the
   controller's plan for the next 6 periods) until the next reference comes;
+- ``wall_no_rt``: the same at normal scheduling priority (SCHED_OTHER) for every process,
+  what a user gets without CAP_SYS_NICE (nodes/realtime.py);
 - ``wall_no_preview``: the same without the preview, the bridge extrapolating one period past
-  the latest reference (what the wall-clock graph did before the preview), the baseline;
+  the latest reference (what the wall-clock graph did before the preview);
 - ``sim_paced``: the paced run on the body's /clock (the chain keyed by sim-time stamps), the
   bridge on the preview as on the wall clock.
 
@@ -32,7 +34,10 @@ import numpy as np
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "wall": {"clock": "wall"},
-    # the baseline of the same session: no preview, one period of extrapolation
+    # without real-time scheduling of the real-time path (the body, the bridge, the
+    # estimator, the MPC chain below them): every process at normal priority
+    "wall_no_rt": {"clock": "wall", "realtime_priority": 0},
+    # without the preview: one period of extrapolation past the latest reference
     "wall_no_preview": {
         "clock": "wall",
         "extra_parameters": {"reference_preview_steps": 0, "extrapolate_s": 0.05},

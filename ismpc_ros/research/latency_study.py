@@ -31,19 +31,21 @@ import numpy as np
 
 from ..core.footsteps import LEFT, RIGHT
 from ..core.reference_preview import preview_points
-from ..core.simulation import ClosedLoop, feet_in_world
+from ..core.simulation import ClosedLoop, feet_in_world, standing_feet
 from ..core.sta import StepTimingAdapter
 from ..core.state_feedback import ObserverConfig
 from ..robots import load_robot
 from ..robots.nao.body import nao_body_constants, nao_urdf_path
 from ..robots.nao.bridge import NaoBridge, gait_reference
+from ..robots.nao.leg_odometry import LegOdometry
 from ..sim.body_loop import (
     BodyWalkSettings,
     body_bridge_settings,
     body_ground_truth,
+    sense,
     standing_posture,
 )
-from ..sim.ground_truth_state import GroundTruthState
+from ..sim.ground_truth_state import GroundTruthState, measurement_at
 from ..sim.mujoco_body import MujocoBody, Wrench
 
 POLICIES = ("hold", "extrapolate", "preview")
@@ -111,18 +113,34 @@ def run_latency_walk(
     duration_s: float = 10.0,
     preview_steps: int = 6,
     push: tuple[float, float, float, float] | None = None,
+    actuation_delay_periods: int = 0,
+    lead_periods: int = 0,
+    estimator_state: bool = False,
+    late_fraction: float = 0.0,
+    sta: bool = True,
+    walk_changes: dict | None = None,
+    retry_on_prediction: bool = False,
+    state_early_s: float = 0.0,
 ) -> dict:
-    """One walk of the body with late references; fell, when, and the CoM error."""
+    """One walk of the body with late references; fell, when, and the CoM error.
+
+    actuation_delay_periods: the command answering the packet of t_n takes effect this many
+    packets later (1: LoLA's, and the paced body's, when it comes within the period; 2 when it
+    comes within two), not at t_n; lead_periods: the bridge answers that packet with the
+    command of t_n + lead_periods command periods. estimator_state: the state
+    from leg odometry of the body's sensor packets (the latest packet before t_k carried to
+    t_k), as state_estimator_node makes it, instead of the ground truth. late_fraction: this
+    share of the commands (seeded, uniform) takes effect one packet later still.
+    """
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}")
-    s = BodyWalkSettings(duration_s=duration_s, push=push)
+    s = BodyWalkSettings(duration_s=duration_s, push=push, **(walk_changes or {}))
     config = load_robot("nao")
     delta = config.sampling_time_s
     delta_ns = int(round(delta * 1e9))
     z_c = config.com_height_m
-    loop = ClosedLoop(
-        config, velocity_mps=s.velocity_mps, timing_adapter=StepTimingAdapter(config)
-    )
+    adapter = StepTimingAdapter(config) if sta else None
+    loop = ClosedLoop(config, velocity_mps=s.velocity_mps, timing_adapter=adapter)
     extrapolate = {"hold": 0.0, "extrapolate": delta, "preview": (preview_steps + 1) * delta}
     bridge_settings = replace(body_bridge_settings(s), extrapolate_s=extrapolate[policy])
     bridge = NaoBridge(bridge_settings)
@@ -137,6 +155,16 @@ def run_latency_walk(
     if push is not None:
         fx, fy, start, dur = push
         body.apply_wrench(Wrench((fx, fy, 0.0), start + t0, dur))
+    rng = np.random.default_rng(stall_model.seed + 1000)
+    odometry = None
+    if estimator_state:
+        feet = standing_feet(ClosedLoop(config, velocity_mps=s.velocity_mps).schedule)
+        odometry = LegOdometry(
+            initial_support_xy={side: tuple(feet[side][:2]) for side in (LEFT, RIGHT)},
+            tilt_time_constant_s=s.tilt_time_constant_s,
+        )
+        sense(odometry, body.observe(), 0.0)
+    odometry_history: list = [] if odometry is None else [odometry.last]
     stalls = stall_model.stalls(duration_s)
     pending: list[tuple[float, object]] = []
     period_ns = bridge.period_ns
@@ -144,13 +172,27 @@ def run_latency_walk(
     com_errors: list[float] = []
     failure = None
     late_commands = 0
+    in_flight: list = []  # commands sent, oldest first, not yet in effect
+    retries = 0
     for k in range(int(round(duration_s / delta))):
         t_k = k * delta
         truth = body_ground_truth(body)
+        if odometry is not None:
+            # the state of t_k made up to state_early_s before t_k (a timer tick that fires
+            # early publishes the nearest instant): from the latest packet before then
+            made_s = t_k - float(rng.uniform(0.0, state_early_s)) if state_early_s else t_k
+            packets = [e for e in odometry_history if e.t_s <= made_s + 1e-9]
+            truth = measurement_at(packets[-1] if packets else odometry.last, t_k)
+        prediction = loop.state.copy()
         estimator.set_prediction(loop.state)
         loop.state = estimator.estimate(truth)
         measured = loop.state.copy()
         record = loop.step()
+        if "fell" in record and "QP" in record["fell"] and retry_on_prediction:
+            retries += 1  # the measurement made IS-MPC infeasible: the prediction instead
+            loop.state = prediction
+            measured = prediction.copy()
+            record = loop.step()
         if "fell" in record:
             failure = f"controller: {record['fell']} at {t_k:.2f} s"
             break
@@ -207,15 +249,27 @@ def run_latency_walk(
             for item in [p for p in pending if p[0] <= t_n + 1e-12]:
                 bridge.add_reference(item[1], wall_time_s=item[0])
                 pending.remove(item)
-            commands = bridge.due_commands(next_packet_ns, wall_time_s=t_n)
+            asked_ns = next_packet_ns + lead_periods * period_ns
+            commands = bridge.due_commands(asked_ns, wall_time_s=t_n)
             body.step_to(t0 + t_n)
-            if commands and commands[-1].t_ns == next_packet_ns:
+            if odometry is not None and next_packet_ns > 0:
+                odometry_history.append(sense(odometry, body.observe(), t_n))
+                del odometry_history[:-8]
+            packet = next_packet_ns // period_ns
+            if commands and commands[-1].t_ns == asked_ns:
                 target = commands[-1].targets[0]
                 com = estimator.anchored(body_ground_truth(body))
                 com_errors.append(float(np.hypot(*(com[:2] - target[:2]))))
-                body.set_joint_commands(commands[-1].positions)
+                late = late_fraction > 0.0 and rng.uniform() < late_fraction
+                effect = packet + actuation_delay_periods + int(late)
+                in_flight.append((effect, asked_ns, commands[-1].positions))
             else:
                 late_commands += 1
+            # the body applies, of the commands that have come, the one of the latest instant
+            arrived = [c for c in in_flight if c[0] <= packet]
+            if arrived:
+                body.set_joint_commands(max(arrived, key=lambda c: c[1])[2])
+                in_flight = [c for c in in_flight if c[0] > packet]
             next_packet_ns += period_ns
         body.step_to(t0 + (k + 1) * delta)
         if body.fallen:
@@ -230,6 +284,7 @@ def run_latency_walk(
         "stalls": len(stalls),
         "stalled_s": round(sum(e - b for b, e in stalls), 3),
         "instants_without_command": late_commands,
+        "retries_on_prediction": retries,
         "com_error_mm": (
             (round(float(np.median(errors)), 2), round(float(np.percentile(errors, 99)), 2))
             if errors.size

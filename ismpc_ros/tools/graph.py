@@ -56,6 +56,12 @@ BRIDGE_CATCH_UP_S = 60.0
 BRIDGE_CATCH_UP_LAG_S = 0.0125
 
 
+#: the real-time path's SCHED_FIFO priority in paced runs on the body (the body one above,
+#: the MPC chain CHAIN_BELOW below)
+REALTIME_PRIORITY = 50
+CHAIN_BELOW = 10
+
+
 @dataclass
 class GraphRun:
     """What a graph run is asked to do."""
@@ -87,6 +93,18 @@ class GraphRun:
     #: the estimator, paced): every node on the wall clock, the body stamping in ROS time
     #: like nao_lola, the estimator's timer the cycle source
     clock: str = "sim"
+    #: SCHED_FIFO priority of the real-time path (the body, the bridge, the state source;
+    #: nodes/realtime.py), None: REALTIME_PRIORITY for a paced run on the body, where
+    #: permitted, else 0 (normal scheduling, and always in lock-step)
+    realtime_priority: int | None = None
+
+    @property
+    def realtime_priority_in_effect(self) -> int:
+        """The priority asked for the real-time path (0: none)."""
+        if self.realtime_priority is not None:
+            return self.realtime_priority
+        paced = self.real_time_factor > 0.0 or self.clock == "wall"
+        return REALTIME_PRIORITY if self.plant == "mujoco" and paced else 0
 
     @property
     def helper_nodes(self) -> tuple[str, ...]:
@@ -221,6 +239,14 @@ def start_nodes(
                     "pendulum_direction_deg": float(direction),
                 }
             )
+        priority = run.realtime_priority_in_effect
+        if priority:
+            # the sensors -> state and reference -> joints path, and below it the MPC chain
+            # (whose lateness the reference's preview covers): above other work on the PC
+            for name in ("nao_bridge_node", *STATE_NODES[run.state_source][:1]):
+                per_node.setdefault(name, {})["realtime_priority"] = priority
+            for name in ("footstep_plan_node", "sta_node", "gait_generator_node"):
+                per_node.setdefault(name, {})["realtime_priority"] = priority - CHAIN_BELOW
         for values in per_node.values():  # the run's own parameters win
             values.update({k: v for k, v in run.extra_parameters.items() if k in values})
     procs = {}
@@ -518,6 +544,7 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
     from msg_adapters.state import force_to_wrench, velocity_to_twist
 
     from ..nodes.common import LATCHED_QOS, make_executor
+    from ..nodes.realtime import set_realtime_priority
     from .bag import BagWriter
 
     domain_id = run.domain_id if run.domain_id is not None else default_domain_id()
@@ -589,8 +616,21 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
             procs.update(start_nodes(run, domain_id, out / "logs", (plant_node,)))
             plant = procs[plant_node]
             last_discovery = 0.0
+            body_priority = run.realtime_priority_in_effect
+            body_priority_set = False
             while plant.poll() is None:
                 executor.spin_once(timeout_sec=0.05)
+                if (
+                    body_priority
+                    and not body_priority_set
+                    and "/ground_truth/com" in recorder.first
+                ):
+                    # the body is the world: it must not wait behind the controllers (its
+                    # threads exist once it publishes; the priority above the bridge's)
+                    body_priority_set = True
+                    refused = set_realtime_priority(body_priority + 1, plant.pid)
+                    if refused is not None:
+                        print(f"warning: the body at normal priority: {refused}", flush=True)
                 if time.monotonic() - last_discovery > 1.0:
                     recorder.discover()
                     if run.cmd_vel is not None:
@@ -646,10 +686,31 @@ def walk_origin_ns(bag_path: str | Path) -> int:
     return 0
 
 
-def analyze_bag(bag_path: str | Path, eta: float) -> dict[str, Any]:
+def body_end_s(bag_path: str | Path) -> float | None:
+    """The walk time of the body's last sensor packet (a wall-clock walk), else None.
+
+    On the wall clock the body runs its duration from its own start, which comes before the
+    walk's origin (the estimator starts the walk once the sensors are steady): the walk has
+    that much less of it.
+    """
+    from .bag import BagReader
+
+    origin = walk_origin_ns(bag_path)
+    if origin == 0:
+        return None
+    last = None
+    with BagReader(bag_path) as reader:
+        for _topic, _type, _log_ns, msg in reader.messages(topics=("/joint_states",)):
+            last = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return None if last is None else (last - origin) * 1e-9
+
+
+def analyze_bag(bag_path: str | Path, eta: float, until_s: float | None = None) -> dict[str, Any]:
     """Per-cycle records and node diagnostics read back from a graph bag.
 
     Times are the walk's: stamps less the walk's origin (0 on sim time, see walk_origin_ns).
+    until_s: diagnostics stamped later in the walk are left out (on the wall clock the
+    controllers run on after a body that has done its duration stops sending).
     """
     from msg_adapters.outputs import polygon_to_region
     from msg_adapters.plans import path_to_plan
@@ -668,6 +729,9 @@ def analyze_bag(bag_path: str | Path, eta: float) -> dict[str, Any]:
             if isinstance(msg, (bytes, bytearray, memoryview)):
                 continue
             if topic == "/diagnostics":
+                stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - origin_s
+                if until_s is not None and origin and stamp_s > until_s:
+                    continue
                 for status in msg.status:  # the latest value of every key a node reported
                     values = diagnostics.setdefault(status.name, {})
                     values.update({kv.key: kv.value for kv in status.values})
@@ -752,13 +816,19 @@ def demo(run: GraphRun) -> dict[str, Any]:
 
     config = load_robot(run.robot)
     result = run_graph(run)
-    analysis = analyze_bag(result["bag"], config.eta)
+    body_end = None
+    expected = int(round(run.duration_s / config.sampling_time_s))
+    if run.plant == "mujoco":
+        body_end = body_end_s(result["bag"]) if run.clock == "wall" else None
+        if body_end is not None:  # the walk started after the body: it has less of it
+            expected = min(expected, int(body_end / config.sampling_time_s))
+        body_end = (run.duration_s if body_end is None else body_end) + config.sampling_time_s
+    analysis = analyze_bag(result["bag"], config.eta, until_s=body_end)
     ticks = analysis["ticks"]
     plant = analysis["diagnostics"].get(f"ismpc_ros: {run.plant_node}", {})
     fell = plant.get("fell", "no")
     gait = analysis["diagnostics"].get("ismpc_ros: gait_generator_node", {})
     qp_failures = int(gait.get("qp_failures", "0"))
-    expected = int(round(run.duration_s / config.sampling_time_s))
     summary = {
         "robot": run.robot,
         "sta": run.sta,

@@ -18,7 +18,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -534,6 +534,37 @@ class NaoBridge:
                 command = self._command(t, reference)
             self._next_ns = t + self.period_ns
             yield command
+
+    def command_at(self, sample_ns: int, stamp_ns: int | None = None) -> JointCommand | None:
+        """The command for any instant, off the grid: a robot's packet answered.
+
+        The targets of sample_ns (on a NAO: the packet's stamp plus one LoLA cycle, when the
+        command takes effect), from the reference that covers it; past the latest
+        reference's t_{k+1}, within extrapolate_s, from that reference (its preview); before
+        the first reference, that reference's t_k (the standing start); otherwise (the
+        references stalled) the last command held (stats.stale_holds). The command is stamped
+        stamp_ns (default sample_ns). None before the first reference.
+        """
+        if not self._references:
+            return None
+        stamp = sample_ns if stamp_ns is None else stamp_ns
+        reference = self._covering(sample_ns)
+        if reference is None:
+            latest = self._references[-1]
+            if sample_ns < self._references[0].t_ns:
+                reference = self._references[0]
+                sample_ns = reference.t_ns
+            elif latest.end_ns <= sample_ns < latest.end_ns + self.settings.extrapolate_s * 1e9:
+                self.stats.extrapolated += 1
+                reference = latest
+            else:
+                self.stats.stale_holds += 1
+                return self.hold_last(stamp)
+        command = self._command(sample_ns, reference)
+        if stamp != command.t_ns:
+            command = replace(command, t_ns=stamp)
+            self._last = command
+        return command
 
     def _command(self, t_ns: int, reference: GaitReference) -> JointCommand:
         com, left, right = reference.sample(t_ns)  # fresh arrays
