@@ -244,3 +244,39 @@ def test_the_body_walks_through_stalls_on_the_preview_that_fell_it_without():
     assert not with_preview["fell"], with_preview
     assert with_preview["bridge"]["extrapolated_commands"] > 0
     assert with_preview["stalls"] >= 3
+
+
+def test_the_preview_turns_the_feet_as_the_walk_does():
+    # a turning walk (0.3 rad/s): each preview's sole yaws are those the walk then has
+    config = load_robot("nao")
+    loop = ClosedLoop(config, velocity_mps=(0.05, 0.0), yaw_rate_rad_s=0.3)
+    previews, actual = {}, {}
+    for k in range(100):
+        t = k * config.sampling_time_s
+        record = loop.step()
+        assert "fell" not in record
+        after = dict(record, swing_foot=loop.swing.position.tolist())
+        left, right = (np.asarray(p) for p in feet_in_world(after))
+        actual[k + 1] = dict(loop.gait.foot_yaws)
+        previews[k] = preview_points(
+            config,
+            t,
+            loop.state,
+            loop.last_solution,
+            loop.schedule.window(t),
+            {LEFT: left, RIGHT: right},
+            int(record["support_side"]),
+            loop.swing,
+            STEPS,
+            dict(loop.gait.foot_yaws),
+        )
+    errors = [
+        abs(point.feet_yaw_rad[side] - actual[k + j][side])
+        for k, points in previews.items()
+        for j, point in enumerate(points, start=2)
+        if k + j in actual
+        for side in (LEFT, RIGHT)
+    ]
+    turned = max(abs(y) for yaws in actual.values() for y in yaws.values())
+    assert turned > 0.5  # the walk turned
+    assert max(errors) < 1e-3

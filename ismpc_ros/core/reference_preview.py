@@ -46,7 +46,7 @@ class PreviewPoint:
     ``state`` is the LIP state (2, 3): rows x, y; columns CoM position [m], CoM velocity
     [m/s], ZMP position [m]. ``zmp_velocity_mps`` (2,) is the input held from this instant
     on. ``feet``/``feet_velocity`` map a side (+1 left, -1 right) to its (3,) position [m]
-    and velocity [m/s].
+    and velocity [m/s]; ``feet_yaw_rad`` to its sole's yaw about the world z axis [rad].
     """
 
     t_s: float
@@ -54,11 +54,12 @@ class PreviewPoint:
     zmp_velocity_mps: np.ndarray
     feet: dict[int, np.ndarray]
     feet_velocity: dict[int, np.ndarray]
+    feet_yaw_rad: dict[int, float]
 
 
-def _new_swing(config: RobotConfig, position: np.ndarray) -> SwingFoot:
+def _new_swing(config: RobotConfig, position: np.ndarray, yaw_rad: float) -> SwingFoot:
     speed = config.swing_velocity_max_mps if config.swing_profile == "speed_bound" else None
-    return SwingFoot(position, config.swing_height_m, speed)
+    return SwingFoot(position, config.swing_height_m, speed, yaw_rad)
 
 
 def preview_points(
@@ -71,6 +72,7 @@ def preview_points(
     support_side: int,
     swing: SwingFoot,
     steps: int,
+    foot_yaws: dict[int, float] | None = None,
 ) -> list[PreviewPoint]:
     """The instants t_{k+2} .. t_{k+1+steps} planned at t_k = t_s.
 
@@ -84,6 +86,8 @@ def preview_points(
         support_side: the support foot's side at t_k.
         swing: the swing foot at t_{k+1} (copied, never changed).
         steps: how many instants after t_{k+1} (0: none).
+        foot_yaws: each side's sole yaw at t_{k+1} [rad] (None: 0, a straight walk); the
+            swing foot turns toward its footstep's planned yaw as the gait generator turns it.
 
     """
     if steps <= 0 or not solution.found:
@@ -93,6 +97,8 @@ def preview_points(
     velocities = solution.zmp_velocities_mps
     footsteps = solution.footsteps_in_world
     feet = {side: np.asarray(p, dtype=float).copy() for side, p in feet_next.items()}
+    yaws = {side: float((foot_yaws or {}).get(side, 0.0)) for side in feet}
+    planned_yaws = plan.yaws_in_world_rad
     foot = copy.deepcopy(swing)
     support = support_side
     stepping = plan.next_is_step
@@ -108,13 +114,14 @@ def preview_points(
             # the footstep lands: its foot supports, the other one swings next (if any)
             foot.land(foot.position[:2])
             feet[-support] = foot.position.copy()
+            yaws[-support] = foot.yaw_rad
             support = -support
             step += 1
             row += 1
             stepping = row < plan.landing_times_s.shape[0] and step < footsteps.shape[0]
             if stepping and plan.ends_standing and row >= plan.landing_times_s.shape[0] - 1:
                 stepping = False  # the standing footstep is no step: the feet stay
-            foot = _new_swing(config, feet[-support])
+            foot = _new_swing(config, feet[-support], yaws[-support])
         if stepping:
             foot.advance(
                 t_from,
@@ -122,8 +129,10 @@ def preview_points(
                 float(plan.ds_end_times_s[row - 1]),
                 float(plan.landing_times_s[row]),
                 footsteps[step],
+                0.0 if planned_yaws is None else float(planned_yaws[row]),
             )
             feet[-support] = foot.position.copy()
+            yaws[-support] = foot.yaw_rad
         velocity = {side: np.zeros(3) for side in feet}
         if stepping:
             velocity[-support] = foot.velocity.copy()
@@ -134,6 +143,7 @@ def preview_points(
                 np.asarray(velocities[min(j + 1, len(velocities) - 1)], dtype=float).copy(),
                 {side: p.copy() for side, p in feet.items()},
                 velocity,
+                dict(yaws),
             )
         )
     return points

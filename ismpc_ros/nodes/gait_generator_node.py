@@ -427,6 +427,7 @@ class GaitGeneratorNode(ChainNode):
             self.gait.support_side,
             self.gait.swing,
             self.preview_steps,
+            dict(self.gait.foot_yaws),
         ):
             st, u, feet, v = point.state, point.zmp_velocity_mps, point.feet, point.feet_velocity
             positions = np.array(
