@@ -26,6 +26,7 @@ from ismpc_ros.research.campaign import (  # noqa: E402
     format_table,
     graph_parameters,
     largest_withstood,
+    merge_reports,
     offline_trial,
     pendulum_fall_time_s,
     run_campaign,
@@ -34,6 +35,7 @@ from ismpc_ros.research.campaign import (  # noqa: E402
     wilson_interval,
     write_outputs,
 )
+from ismpc_ros.research.campaign import main as campaign_main  # noqa: E402
 from ismpc_ros.robots.nao.body import nao_body_constants, nao_urdf_path  # noqa: E402
 from ismpc_ros.sim.mujoco_body import BodyError, MujocoBody, SimOptions  # noqa: E402
 from ismpc_ros.tools.cli import main  # noqa: E402
@@ -222,6 +224,9 @@ def test_a_small_seeded_campaign_runs_its_trials_in_parallel_and_tabulates_them(
     paths = write_outputs(report, tmp_path, tmp_path / "out.json")
     assert json.loads((tmp_path / "out.json").read_text())["rows"] == json.loads(json.dumps(rows))
     assert (tmp_path / "campaign.png").stat().st_size > 0 and "table" in paths
+    assert merge_reports([tmp_path / "campaign.json"]) == json.loads(json.dumps(rows))
+    assert campaign_main([str(tmp_path / "campaign.json"), "--png", str(tmp_path / "m.png")]) == 0
+    assert (tmp_path / "m.png").stat().st_size > 0
 
 
 def frontal_trial(sta: bool) -> Trial:

@@ -879,16 +879,8 @@ def format_table(rows: list[dict[str, Any]], unit: str = "N s") -> str:
     return "\n".join(lines)
 
 
-def plot_campaign(
-    rows: list[dict[str, Any]], out_png: str | Path, unit: str = "N s", title: str = ""
-) -> Path:
-    """Success rate against push size, with and without STA, 95% Wilson intervals."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
+def _draw_rates(ax: Any, rows: list[dict[str, Any]], unit: str, title: str) -> None:
+    """Success rate against push size on one axis, both modes, 95% Wilson intervals."""
     directions = sorted({r["direction"] for r in rows})
     styles = {True: ("tab:blue", "IS-MPC with STA"), False: ("tab:red", "IS-MPC without STA")}
     markers = dict(zip(DIRECTIONS_DEG, "osv^"))
@@ -920,10 +912,53 @@ def plot_campaign(
     ax.set_ylabel("recovered [%] (95% Wilson interval)")
     ax.set_ylim(-3, 103)
     ax.legend(fontsize=8)
-    ax.set_title(title or "NAO on the MuJoCo body: push recovery", fontsize=10)
+    ax.set_title(title, fontsize=10)
+
+
+def plot_campaign(
+    rows: list[dict[str, Any]], out_png: str | Path, unit: str = "N s", title: str = ""
+) -> Path:
+    """Success rate against push size, with and without STA, 95% Wilson intervals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
+    _draw_rates(ax, rows, unit, title or "NAO on the MuJoCo body: push recovery")
     path = Path(out_png)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_directions(
+    rows: list[dict[str, Any]], out_png: str | Path, unit: str = "N s", title: str = ""
+) -> Path:
+    """One panel per push direction (front, back, left, right: those present)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directions = [d for d in DIRECTIONS_DEG if any(r["direction"] == d for r in rows)]
+    columns = min(2, len(directions))
+    lines = math.ceil(len(directions) / columns)
+    fig, axes = plt.subplots(
+        lines, columns, figsize=(6 * columns, 3.8 * lines), constrained_layout=True, squeeze=False
+    )
+    for ax, direction in zip(axes.flat, directions):
+        _draw_rates(
+            ax, [r for r in rows if r["direction"] == direction], unit, f"{direction} push"
+        )
+    for ax in list(axes.flat)[len(directions) :]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    path = Path(out_png)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
@@ -972,3 +1007,33 @@ def format_summary(report: dict[str, Any]) -> str:
         f"on {report['cpu_count']} cores"
     )
     return "\n".join(lines)
+
+
+def merge_reports(paths: Iterable[str | Path]) -> list[dict[str, Any]]:
+    """The rows of several campaign.json files, recomputed from their records."""
+    records: list[dict[str, Any]] = []
+    for path in paths:
+        records += json.loads(Path(path).read_text())["records"]
+    return summarize(records)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Draw one figure (a panel per direction) and one table from saved campaign.json files."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m ismpc_ros.research.campaign",
+        description="merge campaign.json files into one table and one figure",
+    )
+    parser.add_argument("reports", nargs="+", metavar="campaign.json")
+    parser.add_argument("--png", required=True, metavar="OUT.png")
+    parser.add_argument("--title", default="")
+    args = parser.parse_args(argv)
+    rows = merge_reports(args.reports)
+    print(format_table(rows))
+    print(f"wrote {plot_directions(rows, args.png, title=args.title)}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover - the command line
+    sys.exit(main())
