@@ -131,9 +131,14 @@ def test_each_joint_states_packet_is_answered_with_the_targets_of_the_next_cycle
     bridge.on_joint_states(packet(WALL_NS))  # the robot is there; nothing to command yet
     assert sent(bridge, "/joint_commands") == []
     start = WALL_NS - 2 * DELTA_NS
-    for k in range(5):  # [now - 100 ms, now + 150 ms]
+    bridge.on_reference(moving_reference(start))
+    # the first command goes at once (a body that waits for it sends no packet before)
+    first = sent(bridge, "/joint_commands")
+    assert first and all(time_to_ns(c.header.stamp) % period == 0 for c in first)
+    sent(bridge, "/joint_stiffnesses")
+    for k in range(1, 5):  # [now - 100 ms, now + 150 ms]
         bridge.on_reference(moving_reference(start + k * DELTA_NS))
-    assert sent(bridge, "/joint_commands") == []  # references wait for the next packet
+    assert sent(bridge, "/joint_commands") == []  # then references wait for the next packet
     stamps = [WALL_NS + 3_000_000, WALL_NS + 16_000_000, WALL_NS + 25_000_000]  # jittered
     for stamp in stamps:
         clock.t_ns = stamp + 1_000_000

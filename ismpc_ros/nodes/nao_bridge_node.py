@@ -402,8 +402,9 @@ class NaoBridgeNode(ManagedNode):
         now_ns = self.get_clock().now().nanoseconds
         if self.send_ahead:  # every instant this reference covers
             now_ns = max(now_ns, self.bridge.latest_reference_end_ns - 1)
-        elif self.paced_by_joint_states():
-            return  # the next packet sends the latest due command
+        elif self.paced_by_joint_states() and self.recent:
+            return  # the next packet sends the next command (the first goes at once: a body
+            # that waits for its first command sends no packet before it)
         self.flush(now_ns)
 
     def from_another_clock(self, stamp_ns: int) -> bool:
@@ -458,7 +459,7 @@ class NaoBridgeNode(ManagedNode):
                 if command.t_ns == t_ns:
                     self.publish_command(command)
         self.last_clock_ns = t_ns
-        if self.paced_by_joint_states():
+        if self.paced_by_joint_states() and self.recent:
             return  # the packets pace the commands
         self.flush(max(t_ns, self.get_clock().now().nanoseconds))
 
