@@ -24,6 +24,7 @@ No ROS; nothing here changes the gait generator's state (the swing foot is copie
 from __future__ import annotations
 
 import copy
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,13 @@ class PreviewPoint:
     feet: dict[int, np.ndarray]
     feet_velocity: dict[int, np.ndarray]
     feet_yaw_rad: dict[int, float]
+
+
+@functools.lru_cache(maxsize=8)
+def _transition(eta: float, mass_kg: float, delta_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The LIP's (A, b_input) over one period, computed once per robot."""
+    a, b_input, _ = LipModel(eta, mass_kg).transition(delta_s)
+    return a, b_input
 
 
 def _new_swing(config: RobotConfig, position: np.ndarray, yaw_rad: float) -> SwingFoot:
@@ -93,13 +101,14 @@ def preview_points(
     if steps <= 0 or not solution.found:
         return []
     delta = config.sampling_time_s
-    lip = LipModel(config.eta, config.mass_kg)
+    a, b = _transition(config.eta, config.mass_kg, delta)
     velocities = solution.zmp_velocities_mps
     footsteps = solution.footsteps_in_world
     feet = {side: np.asarray(p, dtype=float).copy() for side, p in feet_next.items()}
     yaws = {side: float((foot_yaws or {}).get(side, 0.0)) for side in feet}
     planned_yaws = plan.yaws_in_world_rad
-    foot = copy.deepcopy(swing)
+    foot = copy.copy(swing)  # its updates assign new arrays; these copies keep it apart
+    foot.position, foot.velocity = swing.position.copy(), swing.velocity.copy()
     support = support_side
     stepping = plan.next_is_step
     step = 0  # footsteps landed inside the preview
@@ -108,7 +117,7 @@ def preview_points(
     for j in range(1, steps + 1):
         t_from = t_s + j * delta
         u = velocities[min(j, len(velocities) - 1)]
-        state = lip.step(state, u, delta)
+        state = state @ a.T + np.outer(u, b)  # the exact LIP step (LipModel.step)
         row = 2 + step  # the plan's row of the footstep the swing foot aims at
         if stepping and t_from >= float(plan.landing_times_s[row]) - 1e-9:
             # the footstep lands: its foot supports, the other one swings next (if any)
