@@ -2,7 +2,7 @@
 
     ros2 launch ismpc_ros graph.launch.py robot:=hrp4|nao [sta_enabled:=true|false]
         [use_sim_time:=true|false] [with_plant:=true|false] [with_bridge:=auto|true|false]
-        [urdf_path:=FILE] [supervised:=false|true]
+        [urdf_path:=FILE] [supervised:=false|true] [realtime_priority:=0..90]
 
 The params file is share/ismpc_ros/params/<robot>.yaml (from ismpc_ros/robots/<robot>/).
 with_plant starts the embedded LIP plant too (the closed loop without a robot); with_bridge
@@ -18,6 +18,10 @@ configures and activates them (the bridge first, the state source last: it start
 and, on Ctrl-C, stops the walk (walk_stop, until the footstep plan node stands), then
 deactivates them in the reverse order (the state source first, the bridge's stiffness ramp
 down last) (doc/lifecycle.md).
+
+realtime_priority (0, off) puts the bridge and the state estimator under SCHED_FIFO at that
+priority and the three controllers 10 below it (needs CAP_SYS_NICE or an rtprio limit;
+doc/robot_clock.md): on a robot PC shared with other work, what keeps the packets answered.
 """
 
 from __future__ import annotations
@@ -94,11 +98,20 @@ def _launch_nodes(context):
         from ismpc_ros.tools.graph import bridge_extrapolate_s
 
         bridge["extrapolate_s"] = bridge_extrapolate_s(load_robot(robot).sampling_time_s)
+    estimator = {"urdf_path": arg("urdf_path")}
+    priority = int(arg("realtime_priority"))
+    chain: dict = {}
+    if priority > 0:
+        bridge["realtime_priority"] = estimator["realtime_priority"] = priority
+        chain = {"realtime_priority": max(priority - 10, 1)}
     per_node = {
-        "sta_node": [{"sta_enabled": arg("sta_enabled").lower() == "true"}],
+        "sta_node": [{"sta_enabled": arg("sta_enabled").lower() == "true", **chain}],
         get_robot(robot).bridge_node or "": [bridge],
-        get_robot(robot).state_estimator_node or "": [{"urdf_path": arg("urdf_path")}],
+        get_robot(robot).state_estimator_node or "": [estimator],
     }
+    for name in ("footstep_plan_node", "gait_generator_node"):
+        if chain:
+            per_node[name] = [dict(chain)]
     names = graph_nodes(
         robot,
         arg("with_plant").lower() == "true",
@@ -136,6 +149,7 @@ def generate_launch_description():
             DeclareLaunchArgument("with_estimator", default_value="auto"),
             DeclareLaunchArgument("urdf_path", default_value=""),
             DeclareLaunchArgument("supervised", default_value="false"),
+            DeclareLaunchArgument("realtime_priority", default_value="0"),
             OpaqueFunction(function=_launch_nodes),
         ]
     )

@@ -18,7 +18,9 @@ the state estimator, and prints JSON, one record per run and a summary per varia
 Each record: walked or the fall's time and reason, the mean forward speed, the CoM tracking
 error against the bridge's target (median, p99), the chain's latency (when the recorder heard
 each cycle's ``reference`` after that cycle's stamp: median, p99, max; the recorder's own lag
-is in it), and the estimator's bridged cycles. Figures from a loaded machine say so: its
+is in it, and on a loaded machine it is most of it), the body's command latency (its packet
+to the command answering it) and its late and missed commands, and the estimator's bridged
+cycles. Figures from a loaded machine say so: its
 figures vary from run to run; quote medians.
 """
 
@@ -103,6 +105,13 @@ def run_variant(name: str, duration_s: float, push: bool, out: Path) -> dict[str
         "mean_speed_mps": body.get("mean_speed_mps"),
         "com_error_mm": body.get("com_error_mm"),
         "chain_latency_ms": chain_latency_ms(bag, walk_origin_ns(bag)),
+        # the body's own view: from its packet to the command answering it, and the
+        # instants whose command came late or not at all
+        "command_latency_ms": {
+            k: sim.get(f"command_latency_ms_{k}") for k in ("median", "p99", "max")
+        },
+        "late_commands": sim.get("late_commands"),
+        "missed_commands": sim.get("missed_commands"),
         "bridged_cycles": estimator.get("bridged_cycles"),
         "extrapolated_commands": bridge.get("extrapolated_commands"),
     }
