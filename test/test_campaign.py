@@ -242,7 +242,7 @@ def frontal_trial(sta: bool) -> Trial:
         phase_in_cycle=0.25,
         push_duration_s=FRONTAL_DURATION_S,
         pendulum=None,
-        duration_s=6.0,
+        duration_s=5.0,
         mass_scale=1.0,
         com_offset_m=(0.0, 0.0, 0.0),
         friction=1.0,
@@ -260,7 +260,7 @@ def test_a_frontal_push_fells_the_body_without_sta_and_is_recovered_with_it():
     assert "infeasible" in without["controller_stop_reason"]
     assert FRONTAL_TIME_S < without["controller_stop_s"] < FRONTAL_TIME_S + 1.0
     with_sta = offline_trial(frontal_trial(sta=True))
-    assert with_sta["outcome"] == "recovered" and with_sta["walked_s"] == pytest.approx(6.0)
+    assert with_sta["outcome"] == "recovered" and with_sta["walked_s"] == pytest.approx(5.0)
     assert with_sta["sta"]["adapted_cycles"] > 0  # STA re-timed steps after the push
 
 

@@ -28,7 +28,7 @@ Two engines run the same trial:
   deterministic, each trial in its own ROS_DOMAIN_ID; the model errors go to nao_sim_node as
   node-scoped parameters (``nao_sim_node:mass_scale`` ...), which the other nodes never see;
 - ``offline``: ``run_body_walk`` in one process (the same closed loop, equal to the graph to
-  1e-9 on the state estimate), about ten times cheaper: for exploring push sizes.
+  1e-9 on the state estimate), about twenty times cheaper: for exploring push sizes.
 
 Trials run in parallel, one per worker process (spawned), with a progress bar on stderr.
 

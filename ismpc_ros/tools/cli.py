@@ -368,7 +368,7 @@ def _parser() -> argparse.ArgumentParser:
         choices=("graph", "offline"),
         default="graph",
         help="graph: the whole node graph per trial (default); offline: run_body_walk in "
-        "one process, the same loop, about 10x cheaper",
+        "one process, the same loop, about 20x cheaper",
     )
     cp.add_argument(
         "--workers",
