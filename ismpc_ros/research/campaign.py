@@ -142,7 +142,8 @@ class CampaignSpec:
         window_start_s: the push window starts here [s] (the walk is steady by then).
         recovery_s: the walk goes on this long after the push window's end [s].
         model_errors: the ranges of the drawn model errors.
-        keep_bags: keep each graph trial's bag and logs (otherwise only the failed ones').
+        keep_bags: keep each graph trial's bag and logs (otherwise only those of trials that
+            could not run: outcome error).
         out_dir: where graph trials write their bags and logs.
 
     """
