@@ -52,10 +52,14 @@ def test_recorded_walks_replay_cycle_by_cycle_without_violation(name, tmp_path):
     # wall-clock figures are reported, not judged
     assert set(report["wall_ms"]) == {"median", "p99", "max"}
     with BagReader(tmp_path / "replay.mcap") as bag:
-        assert {t: bag.topics[t].message_count for t in ("/com_state", "/reference")} == {
-            "/com_state": 120,
-            "/reference": 120,
-        }
+        assert bag.topics["/com_state"].message_count == 120
+        # one reference per cycle; a state the replay offered again (its answer was slow on a
+        # loaded machine) may be answered again, with the very same reference
+        references: dict[int, object] = {}
+        for _topic, _type, _log, msg in bag.messages(topics=("/reference",)):
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            assert references.setdefault(stamp, msg) == msg, stamp
+        assert len(references) == 120
         for topic in ("/com_state", "/reference", "/adapted_timing", "/diagnostics"):
             assert {q["durability"] for q in bag.topics[topic].offered_qos_profiles} == {
                 "volatile"

@@ -367,8 +367,11 @@ def test_the_graph_runs_on_the_wall_clock_with_only_a_robots_topics(tmp_path):
     assert len(states) >= 10
     assert states == [origin + k * delta_ns for k in range(len(states))]
     # the controllers answered on the same grid, in ROS time
-    assert set(stamps["/reference"]) <= set(states) and len(stamps["/reference"]) >= 10
-    assert set(stamps["/adapted_timing"]) <= set(states)
+    # (up to the last state recorded: a recorder behind the real-time nodes at the end of the
+    # run may not have written the last states it was sent)
+    answered = {s for s in stamps["/reference"] if s <= states[-1]}
+    assert answered <= set(states) and len(answered) >= 10
+    assert {s for s in stamps["/adapted_timing"] if s <= states[-1]} <= set(states)
     # the body's packets are stamped in the same ROS time, around the walk
     packets = stamps["/joint_states"]
     assert abs(packets[0] - origin) < 60 * 10**9

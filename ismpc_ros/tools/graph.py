@@ -521,6 +521,10 @@ def wait_for_catch_up(
     return False
 
 
+#: how long the recorder takes in the last messages of a paced run before the nodes stop [s]
+PACED_DRAIN_S = 1.5
+
+
 def settle(executor: Any, seconds: float = DISCOVERY_SETTLE_S) -> None:
     """Spin the executor for `seconds`, so that discovery completes on the other side too."""
     end = time.monotonic() + seconds
@@ -645,7 +649,10 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
                     push = None
                 if time.monotonic() - started > run.timeout_s:
                     break
-            settle(executor)  # let the last messages in
+            # let the last messages in (paced, the real-time nodes may have run ahead of the
+            # recorder, which works at normal priority)
+            paced = run.real_time_factor > 0.0 or run.clock == "wall"
+            settle(executor, PACED_DRAIN_S if paced else DISCOVERY_SETTLE_S)
             if run.bridge_node is not None and run.plant == "lip":
                 # the LIP plant does not wait for the bridge: on a loaded machine a lock-step
                 # walk can end while the bridge still works through its references
