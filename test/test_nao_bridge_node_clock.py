@@ -150,7 +150,6 @@ def test_each_joint_states_packet_is_answered_with_the_targets_of_the_next_cycle
         assert target[0] == pytest.approx((stamp + period - WALL_NS) * 1e-10, abs=1e-9)
         stiffness = sent(bridge, "/joint_stiffnesses")
         assert [s.header.stamp for s in stiffness] == [commands[0].header.stamp]
-    assert bridge.superseded_commands == 0
     bridge.on_timer()  # the packets pace: the timer stands back
     assert sent(bridge, "/joint_commands") == []
     assert bridge.pacing() == "joint_states"

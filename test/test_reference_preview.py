@@ -24,6 +24,25 @@ from msg_adapters.references import (
 STEPS = 6
 
 
+def loop_preview(config, loop, t: float, record: dict):
+    """The preview of the tick the loop has just run at t, and the feet (left, right) after it."""
+    after = dict(record, swing_foot=loop.swing.position.tolist())
+    left, right = (np.asarray(p) for p in feet_in_world(after))
+    points = preview_points(
+        config,
+        t,
+        loop.state,
+        loop.last_solution,
+        loop.schedule.window(t),
+        {LEFT: left, RIGHT: right},
+        int(record["support_side"]),
+        loop.swing,
+        STEPS,
+        dict(loop.gait.foot_yaws),
+    )
+    return points, left, right
+
+
 def walk_with_previews(robot: str, ticks: int):
     """A LIP walk without STA: each tick's preview, and what the loop did next."""
     config = load_robot(robot)
@@ -32,21 +51,9 @@ def walk_with_previews(robot: str, ticks: int):
     for k in range(ticks):
         t = k * config.sampling_time_s
         record = loop.step()
-        after = dict(record, swing_foot=loop.swing.position.tolist())
-        left, right = (np.asarray(p) for p in feet_in_world(after))
-        actual[k + 1] = (loop.state.copy(), left, right)
         swing = (loop.swing.position.copy(), loop.swing.velocity.copy())
-        previews[k] = preview_points(
-            config,
-            t,
-            loop.state,
-            loop.last_solution,
-            loop.schedule.window(t),
-            {LEFT: left, RIGHT: right},
-            int(record["support_side"]),
-            loop.swing,
-            STEPS,
-        )
+        previews[k], left, right = loop_preview(config, loop, t, record)
+        actual[k + 1] = (loop.state.copy(), left, right)
         # the gait generator's swing foot is the loop's own: the preview copies it
         assert np.array_equal(swing[0], loop.swing.position)
         assert np.array_equal(swing[1], loop.swing.velocity)
@@ -90,22 +97,8 @@ def test_the_preview_com_is_the_lip_under_the_planned_zmp_velocities():
     loop = ClosedLoop(config, velocity_mps=(0.1, 0.0))
     for _ in range(25):
         record = loop.step()
-    t = 24 * config.sampling_time_s
-    left, right = (
-        np.asarray(p) for p in feet_in_world(dict(record, swing_foot=loop.swing.position.tolist()))
-    )
     solution = loop.last_solution
-    points = preview_points(
-        config,
-        t,
-        loop.state,
-        solution,
-        loop.schedule.window(t),
-        {LEFT: left, RIGHT: right},
-        int(record["support_side"]),
-        loop.swing,
-        STEPS,
-    )
+    points, _, _ = loop_preview(config, loop, 24 * config.sampling_time_s, record)
     eta2 = config.eta**2
     delta = config.sampling_time_s
     velocities = solution.zmp_velocities_mps
@@ -141,21 +134,8 @@ def test_a_finite_plan_ends_in_a_still_preview():
         t = k * config.sampling_time_s
         record = loop.step()
         assert "fell" not in record
-        after = dict(record, swing_foot=loop.swing.position.tolist())
-        left, right = (np.asarray(p) for p in feet_in_world(after))
-        plan = loop.schedule.window(t)
-        points = preview_points(
-            config,
-            t,
-            loop.state,
-            loop.last_solution,
-            plan,
-            {LEFT: left, RIGHT: right},
-            int(record["support_side"]),
-            loop.swing,
-            STEPS,
-        )
-        if not plan.next_is_step:
+        points, left, right = loop_preview(config, loop, t, record)
+        if not loop.schedule.window(t).next_is_step:
             still += 1
             for point in points:
                 assert np.array_equal(point.feet[LEFT], left)
@@ -255,21 +235,8 @@ def test_the_preview_turns_the_feet_as_the_walk_does():
         t = k * config.sampling_time_s
         record = loop.step()
         assert "fell" not in record
-        after = dict(record, swing_foot=loop.swing.position.tolist())
-        left, right = (np.asarray(p) for p in feet_in_world(after))
         actual[k + 1] = dict(loop.gait.foot_yaws)
-        previews[k] = preview_points(
-            config,
-            t,
-            loop.state,
-            loop.last_solution,
-            loop.schedule.window(t),
-            {LEFT: left, RIGHT: right},
-            int(record["support_side"]),
-            loop.swing,
-            STEPS,
-            dict(loop.gait.foot_yaws),
-        )
+        previews[k], _, _ = loop_preview(config, loop, t, record)
     errors = [
         abs(point.feet_yaw_rad[side] - actual[k + j][side])
         for k, points in previews.items()

@@ -34,12 +34,13 @@ control period at a time still gets every 12 ms command, stamped with its own in
 ``/clock`` message flushes too, at the time it carries: a lock-step body that stops at every
 command instant gets its command without waiting for a timer.
 
-On the wall clock (a robot: ``use_sim_time`` false) the robot's ``joint_states`` pace the
-commands: LoLA sends a packet every 12 ms and applies the latest command it holds, so each
-packet is answered with one command, that of the latest due grid instant (the earlier due
-ones are solved, for the velocity limits, but not sent: ``superseded_commands``); references
-then wait for the next packet. The timer is the fallback while no packet has come for
-``JOINT_STATES_PACE_S``. Under sim time a packet only flushes like the timer.
+Paced (a robot, or the body paced on either clock; not lock-step, ``send_ahead``) the robot's
+``joint_states`` pace the commands: LoLA sends a packet every 12 ms and applies the latest
+command it holds at its next cycle, so each packet is answered with one command, stamped as
+the packet and holding the targets of one command period later (``NaoBridge.command_at``,
+off the grid: the PC's grid and the robot's cycle drift apart); references then wait for the
+next packet, but for the first (a body that waits for its first command sends no packet). The
+timer is the fallback while no packet has come for ``JOINT_STATES_PACE_S``.
 
 A reference stamped more than ``max_reference_clock_offset_s`` (default 60 s: a lock-step walk
 on a loaded machine can leave the bridge seconds of sim time behind, while another clock is
@@ -332,7 +333,6 @@ class NaoBridgeNode(ManagedNode):
         self.other_clock_references = 0
         self.other_clock_stamp_s = 0.0
         #: due commands solved but not sent: a joint_states packet gets the latest only
-        self.superseded_commands = 0
         #: when the last joint_states packet came (steady clock) [s]
         self.joint_states_s = -math.inf
         self.reported_limited = self.reported_unreachable = self.reported_skipped = 0
@@ -561,25 +561,16 @@ class NaoBridgeNode(ManagedNode):
             self.publish_diagnostics(self.health.now_s())
 
     # --- outputs --------------------------------------------------------------------------------
-    def flush(self, now_ns: int | None = None, latest_only: bool = False) -> None:
-        """Publish every due command (in order), the nao_lola effectors and diagnostics.
-
-        latest_only: solve every due command but send the latest only (a joint_states packet:
-        the robot applies the latest command it holds).
-        """
+    def flush(self, now_ns: int | None = None) -> None:
+        """Publish every due command (in order), the nao_lola effectors and diagnostics."""
         if now_ns is None:
             now_ns = self.get_clock().now().nanoseconds
         last = None
         for command in self.bridge.iter_due_commands(now_ns):  # each sent as soon as solved
-            if latest_only:
-                self.superseded_commands += last is not None
-            else:
-                self.publish_command(command)
+            self.publish_command(command)
             last = command
         if last is None:
             return
-        if latest_only:
-            self.publish_command(last)
         # every second of commands, and at once when a limit bound or a target was unreachable
         t_s = last.t_ns * 1e-9
         stats = self.bridge.stats
@@ -638,7 +629,6 @@ class NaoBridgeNode(ManagedNode):
                 "stall_holds": self.stall_holds,
                 "refused_commands": self.refused_commands,
                 "other_clock_references": self.other_clock_references,
-                "superseded_commands": self.superseded_commands,
                 "command_pacing": self.pacing(),
                 "fall": self.fallen or "no",
                 "nao_lola": "on" if self.pub_lola_positions is not None else "off",
