@@ -256,15 +256,26 @@ def clamp_velocity(
         PlanError: a component is not a finite number.
 
     """
+    vx, vy = _velocity_components(velocity_mps)
+    vx_max, vy_max = _velocity_limits_mps(config)
+    clamped = (min(max(vx, -vx_max), vx_max), min(max(vy, -vy_max), vy_max))
+    return clamped, clamped != (vx, vy)
+
+
+def _velocity_components(velocity_mps: tuple[float, float]) -> tuple[float, float]:
+    """(vx, vy) as finite floats [m/s].
+
+    Raises:
+        PlanError: not two numbers, or one not finite.
+
+    """
     try:
         vx, vy = (float(v) for v in velocity_mps)
     except (TypeError, ValueError) as exc:
         raise PlanError(f"velocity command {velocity_mps!r} is not two numbers: {exc}") from None
     if not (math.isfinite(vx) and math.isfinite(vy)):
         raise PlanError(f"velocity command (vx, vy) = ({vx!r}, {vy!r}) m/s is not finite")
-    vx_max, vy_max = _velocity_limits_mps(config)
-    clamped = (min(max(vx, -vx_max), vx_max), min(max(vy, -vy_max), vy_max))
-    return clamped, clamped != (vx, vy)
+    return vx, vy
 
 
 def clamp_command(
@@ -301,12 +312,7 @@ def clamp_command(
     if clamped_wz == 0.0:
         velocity, changed = clamp_velocity(config, velocity_mps)
         return velocity, clamped_wz, changed or clamped_wz != wz
-    try:
-        vx, vy = (float(v) for v in velocity_mps)
-    except (TypeError, ValueError) as exc:
-        raise PlanError(f"velocity command {velocity_mps!r} is not two numbers: {exc}") from None
-    if not (math.isfinite(vx) and math.isfinite(vy)):
-        raise PlanError(f"velocity command (vx, vy) = ({vx!r}, {vy!r}) m/s is not finite")
+    vx, vy = _velocity_components(velocity_mps)
     half_ell = 0.5 * config.foot_separation_m
     limit_x = max(0.5 * config.admissible_x_m - half_ell * abs(math.sin(d_yaw)), 0.0)
     limit_y = max(0.5 * config.admissible_y_m - half_ell * (1.0 - math.cos(d_yaw)), 0.0)

@@ -99,12 +99,16 @@ class GraphRun:
     realtime_priority: int | None = None
 
     @property
+    def paced(self) -> bool:
+        """True when the plant keeps a robot's rhythm (paced, or the wall clock): no lock-step."""
+        return self.real_time_factor > 0.0 or self.clock == "wall"
+
+    @property
     def realtime_priority_in_effect(self) -> int:
         """The priority asked for the real-time path (0: none)."""
         if self.realtime_priority is not None:
             return self.realtime_priority
-        paced = self.real_time_factor > 0.0 or self.clock == "wall"
-        return REALTIME_PRIORITY if self.plant == "mujoco" and paced else 0
+        return REALTIME_PRIORITY if self.plant == "mujoco" and self.paced else 0
 
     @property
     def helper_nodes(self) -> tuple[str, ...]:
@@ -219,7 +223,7 @@ def start_nodes(
             # lock-step: the body applies each command at its stamp, so the bridge sends a
             # cycle's commands at once and the body waits once per control period
             per_node["nao_bridge_node"]["send_ahead"] = True
-        if run.clock == "wall" or run.real_time_factor > 0.0:
+        if run.paced:
             # a robot's rhythm: the reference of t_k comes after t_k, now and then several
             # periods late; the body cannot wait: the bridge follows the latest reference's
             # preview (the controller's plan) until the next one comes
@@ -651,8 +655,7 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
                     break
             # let the last messages in (paced, the real-time nodes may have run ahead of the
             # recorder, which works at normal priority)
-            paced = run.real_time_factor > 0.0 or run.clock == "wall"
-            settle(executor, PACED_DRAIN_S if paced else DISCOVERY_SETTLE_S)
+            settle(executor, PACED_DRAIN_S if run.paced else DISCOVERY_SETTLE_S)
             if run.bridge_node is not None and run.plant == "lip":
                 # the LIP plant does not wait for the bridge: on a loaded machine a lock-step
                 # walk can end while the bridge still works through its references
