@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ...core.errors import KinematicsError
+from ...core.footsteps import wrap_angle
 from .ik import DEFAULT_COM_HEIGHT_OFFSET_M, IkResult, NaoLegIk
 from .joints import (
     DEFAULT_UPPER_BODY_POSTURE,
@@ -125,6 +126,12 @@ class GaitReference:
     Positions and velocities are (n, 3) arrays [m], [m/s], n >= 2; t_ns is t_k, delta_ns
     t_{k+1} - t_k. Rows 2 .. n - 1 are the preview (core/reference_preview.py): what the
     controller plans at t_{k+2} .., one period apart, used only past t_{k+1}.
+
+    sole_yaws_rad: (n, 2) the yaw about the world z axis of l_sole (column 0) and r_sole
+    (column 1) at each row [rad], unwrapped along the rows (consecutive rows differ by less
+    than pi); None: both soles at yaw 0, a straight walk (every command as before yaws
+    existed). sole_yaw_rates_radps: (n, 2) their rates [rad/s]; None: the yaw goes linearly
+    from row to row (and is held past the last one).
     """
 
     t_ns: int
@@ -135,6 +142,8 @@ class GaitReference:
     left_sole_velocity: np.ndarray
     right_sole: np.ndarray
     right_sole_velocity: np.ndarray
+    sole_yaws_rad: np.ndarray | None = None
+    sole_yaw_rates_radps: np.ndarray | None = None
 
     @property
     def end_ns(self) -> int:
@@ -149,6 +158,13 @@ class GaitReference:
     def preview_end_ns(self) -> int:
         """The last instant the reference plans (t_{k+1} without a preview) [ns]."""
         return self.t_ns + (self.com.shape[0] - 1) * self.delta_ns
+
+    def _segment(self, t_ns: int) -> tuple[int, float]:
+        """The row i whose segment [row i, row i + 1] holds t, and t's fraction of it."""
+        last = self.com.shape[0] - 1
+        i = min(max((t_ns - self.t_ns) // self.delta_ns, 0), last - 1) if t_ns > self.end_ns else 0
+        start_ns = self.t_ns + i * self.delta_ns
+        return i, min(max((t_ns - start_ns) / self.delta_ns, 0.0), 1.0)
 
     def sample(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CoM, left sole and right sole positions (3,) at t (cubic Hermite, clamped).
@@ -165,10 +181,8 @@ class GaitReference:
                 self.left_sole[last] + lead * self.left_sole_velocity[last],
                 self.right_sole[last] + lead * self.right_sole_velocity[last],
             )
-        i = min(max((t_ns - self.t_ns) // self.delta_ns, 0), last - 1) if t_ns > self.end_ns else 0
+        i, s = self._segment(t_ns)
         duration = self.delta_ns * 1e-9
-        start_ns = self.t_ns + i * self.delta_ns
-        s = min(max((t_ns - start_ns) / self.delta_ns, 0.0), 1.0)
         h00 = 2 * s**3 - 3 * s**2 + 1
         h10 = (s**3 - 2 * s**2 + s) * duration
         h01 = -2 * s**3 + 3 * s**2
@@ -183,6 +197,56 @@ class GaitReference:
             at(self.right_sole, self.right_sole_velocity),
         )
 
+    def sample_yaws(self, t_ns: int) -> tuple[float, float]:
+        """The yaws of l_sole and r_sole at t [rad] ((0, 0) when the reference has none).
+
+        With rates, the Hermite cubic of each yaw and its rate between two rows (like the
+        positions); without, linear between the rows. Past the last row: on at the last rate
+        (held without rates).
+        """
+        yaws = self.sole_yaws_rad
+        if yaws is None:
+            return 0.0, 0.0
+        rates = self.sole_yaw_rates_radps
+        last = yaws.shape[0] - 1
+        if t_ns > self.preview_end_ns:
+            if rates is None:
+                return float(yaws[last, 0]), float(yaws[last, 1])
+            lead = (t_ns - self.preview_end_ns) * 1e-9
+            extrapolated = yaws[last] + lead * rates[last]
+            return float(extrapolated[0]), float(extrapolated[1])
+        i, s = self._segment(t_ns)
+        if rates is None:
+            value = (1.0 - s) * yaws[i] + s * yaws[i + 1]
+        else:
+            duration = self.delta_ns * 1e-9
+            value = (
+                (2 * s**3 - 3 * s**2 + 1) * yaws[i]
+                + (s**3 - 2 * s**2 + s) * duration * rates[i]
+                + (-2 * s**3 + 3 * s**2) * yaws[i + 1]
+                + (s**3 - s**2) * duration * rates[i + 1]
+            )
+        return float(value[0]), float(value[1])
+
+
+def _yaw_table(value: Any, rows: int, name: str) -> np.ndarray | None:
+    """An (rows, 2) finite table of the soles' yaws or yaw rates, or None."""
+    if value is None:
+        return None
+    try:
+        table = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise KinematicsError(f"must be ({rows}, 2) numbers (left, right per row)", name) from None
+    if table.shape != (rows, 2):
+        raise KinematicsError(
+            f"must be ({rows}, 2): (left, right) per row, now, next and preview; "
+            f"got shape {table.shape}",
+            name,
+        )
+    if not np.isfinite(table).all():
+        raise KinematicsError("is not finite", name)
+    return table
+
 
 def gait_reference(
     t_ns: int,
@@ -192,14 +256,23 @@ def gait_reference(
     positions_next: np.ndarray,
     velocities_next: np.ndarray,
     preview: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+    sole_yaws_rad: Any = None,
+    sole_yaw_rates_radps: Any = None,
 ) -> GaitReference:
     """A GaitReference from the (4, 3) tables of joints com, zmp, l_sole, r_sole.
 
     preview: the (positions, velocities) tables of t_{k+2}, t_{k+3}, .. (none: the reference
     ends at t_{k+1}).
+    sole_yaws_rad: the soles' yaws about the world z axis [rad], one (left, right) pair per
+    row: t_k, t_{k+1}, then one per preview table (shape (2 + len(preview), 2)); None: yaw 0
+    (a straight walk, the commands bit-identical to those of a reference without yaws). Any
+    angles: each row is unwrapped onto the one before (rows of a walk differ by far less than
+    pi), so yaws wrapped to (-pi, pi] and accumulated ones give the same reference.
+    sole_yaw_rates_radps: their rates [rad/s], same shape (None: linear between rows).
 
     Raises:
-        KinematicsError: a non-finite value, or a period not in (0, MAX_GAIT_PERIOD_NS].
+        KinematicsError: a non-finite value, a yaw table of the wrong shape, or a period not
+            in (0, MAX_GAIT_PERIOD_NS].
 
     """
     pairs = [(positions_now, velocities_now), (positions_next, velocities_next), *preview]
@@ -212,6 +285,10 @@ def gait_reference(
             f"period {delta_ns} ns must be positive and at most {MAX_GAIT_PERIOD_NS} ns",
             "reference",
         )
+    yaws = _yaw_table(sole_yaws_rad, len(pairs), "sole_yaws_rad")
+    rates = _yaw_table(sole_yaw_rates_radps, len(pairs), "sole_yaw_rates_radps")
+    if yaws is not None:
+        yaws = np.unwrap(yaws, axis=0)
     return GaitReference(
         int(t_ns),
         int(delta_ns),
@@ -221,14 +298,21 @@ def gait_reference(
         velocities[:, 2].copy(),
         positions[:, 3].copy(),
         velocities[:, 3].copy(),
+        yaws,
+        rates,
     )
 
 
 def gait_reference_of(sample: Any) -> GaitReference:
     """The GaitReference of a decoded reference message (msg_adapters' ReferenceSample).
 
+    The soles' yaws, when the sample has them: ``sample.sole_yaws_rad``, (left, right) per
+    point (t_k, t_{k+1}, then each preview point), and optionally
+    ``sample.sole_yaw_rates_radps`` alike; absent or None: yaw 0.
+
     Raises:
-        KinematicsError: a non-finite value, or a period not in (0, MAX_GAIT_PERIOD_NS].
+        KinematicsError: a non-finite value, a yaw table of the wrong shape, or a period not
+            in (0, MAX_GAIT_PERIOD_NS].
 
     """
     preview = getattr(sample, "preview", ())
@@ -240,6 +324,8 @@ def gait_reference_of(sample: Any) -> GaitReference:
         sample.positions_next,
         sample.velocities_next,
         preview,
+        getattr(sample, "sole_yaws_rad", None),
+        getattr(sample, "sole_yaw_rates_radps", None),
     )
 
 
@@ -277,6 +363,7 @@ class JointCommand:
         targets: the CoM, left sole and right sole positions the IK was given [m].
         ik: the IK result (before the limits).
         bound: leg joint -> the limits that changed its IK angle.
+        target_yaws: the yaws of l_sole and r_sole the IK was given [rad].
 
     """
 
@@ -286,6 +373,7 @@ class JointCommand:
     targets: tuple[np.ndarray, np.ndarray, np.ndarray]
     ik: IkResult
     bound: dict[str, str]
+    target_yaws: tuple[float, float] = (0.0, 0.0)
 
 
 #: gait references kept for the commands still to send (256 x 50 ms = 12.8 s of NAO's gait): a
@@ -312,6 +400,16 @@ class BridgeStats:
     max_sole_error_m: float = 0.0
     max_com_error_m: float = 0.0
     last_reason: str = ""
+    #: per solved command: (t_ns, left and right sole yaw errors [rad]), the yaw the IK's
+    #: forward kinematics reaches minus the target's (wrapped), whatever the IK's outcome
+    sole_yaw_errors: deque = field(default_factory=lambda: deque(maxlen=20000))
+    max_sole_yaw_error_rad: float = 0.0
+
+    def sole_yaw_error_array(self) -> np.ndarray:
+        """The kept sole yaw errors as an (n, 3) array: t_ns, left, right [rad]."""
+        if not self.sole_yaw_errors:
+            return np.zeros((0, 3))
+        return np.array(self.sole_yaw_errors, dtype=float)
 
     def summary(self) -> dict[str, Any]:
         """Counts, IK residual maxima and the IK cost (median / p99 / max [ms])."""
@@ -326,6 +424,7 @@ class BridgeStats:
             "jumped_instants": self.jumped_instants,
             "max_sole_error_mm": round(self.max_sole_error_m * 1e3, 4),
             "max_com_error_mm": round(self.max_com_error_m * 1e3, 4),
+            "max_sole_yaw_error_deg": round(math.degrees(self.max_sole_yaw_error_rad), 5),
         }
         if self.limited_joints:
             out["limited_joints"] = ", ".join(
@@ -389,6 +488,7 @@ class NaoBridge:
         com_velocity = reference.com_velocity.copy()
         left_velocity = reference.left_sole_velocity.copy()
         right_velocity = reference.right_sole_velocity.copy()
+        yaw_rates = reference.sole_yaw_rates_radps
         start = end = np.zeros(2)
         if previous is not None:
             start = self._corrections.get(previous.t_ns, (start, start))[1]
@@ -398,6 +498,9 @@ class NaoBridge:
                 com_velocity[0] = previous.com_velocity[1]
                 left_velocity[0] = previous.left_sole_velocity[1]
                 right_velocity[0] = previous.right_sole_velocity[1]
+                if yaw_rates is not None and previous.sole_yaw_rates_radps is not None:
+                    yaw_rates = yaw_rates.copy()
+                    yaw_rates[0] = previous.sole_yaw_rates_radps[1]
         self._corrections[reference.t_ns] = (start, end)
         com[0, :2] += start
         com[1:, :2] += end
@@ -410,6 +513,8 @@ class NaoBridge:
             left_velocity,
             reference.right_sole,
             right_velocity,
+            reference.sole_yaws_rad,
+            yaw_rates,
         )
 
     @property
@@ -444,6 +549,7 @@ class NaoBridge:
             self._last.targets,
             self._last.ik,
             {},
+            self._last.target_yaws,
         )
         return self._last
 
@@ -528,6 +634,7 @@ class NaoBridge:
                     self._last.targets,
                     self._last.ik,
                     {},
+                    self._last.target_yaws,
                 )
                 self._last = command
             else:
@@ -569,11 +676,20 @@ class NaoBridge:
     def _command(self, t_ns: int, reference: GaitReference) -> JointCommand:
         com, left, right = reference.sample(t_ns)  # fresh arrays
         com[2] += self.settings.com_height_offset_m
-        result = self.ik.solve(com, (*left, 0.0), (*right, 0.0), initial=self._last_ik)
+        yaws = reference.sample_yaws(t_ns)
+        result = self.ik.solve(com, (*left, yaws[0]), (*right, yaws[1]), initial=self._last_ik)
         self.stats.ik_times_s.append(result.solve_time_s)
         self._last_ik = result
         stats = self.stats
         stats.commands += 1
+        yaw_errors = (
+            wrap_angle(result.sole_yaws_rad[0] - yaws[0]),
+            wrap_angle(result.sole_yaws_rad[1] - yaws[1]),
+        )
+        stats.sole_yaw_errors.append((t_ns, *yaw_errors))
+        stats.max_sole_yaw_error_rad = max(
+            stats.max_sole_yaw_error_rad, abs(yaw_errors[0]), abs(yaw_errors[1])
+        )
         if not result.reachable:
             stats.unreachable += 1
             stats.last_reason = result.reason
@@ -591,7 +707,7 @@ class NaoBridge:
         positions = joint_state_angles(limited.positions, self.upper_body)
         velocities = {name: limited.velocities.get(name, 0.0) for name in positions}
         command = JointCommand(
-            t_ns, positions, velocities, (com, left, right), result, dict(limited.bound)
+            t_ns, positions, velocities, (com, left, right), result, dict(limited.bound), yaws
         )
         self._last = command
         return command

@@ -141,6 +141,9 @@ class IkResult:
         unknowns: the solver's unknowns: torso position, torso yaw, 11 leg DOF (shape (15,)),
             a warm start for the next solve.
         solve_time_s: wall time of the solve [s].
+        sole_yaws_rad: the yaws about the world z axis of l_sole and r_sole that the forward
+            kinematics of leg_q and base reaches [rad], in (-pi, pi] (atan2 of the sole's
+            x axis): against the targets' yaws, the yaw NAO's shared HipYawPitch leaves.
 
     """
 
@@ -159,6 +162,7 @@ class IkResult:
     clamped: dict[str, str] = field(default_factory=dict)
     unknowns: np.ndarray = field(default_factory=lambda: np.zeros(_NUM_UNKNOWNS))
     solve_time_s: float = 0.0
+    sole_yaws_rad: tuple[float, float] = (0.0, 0.0)
 
 
 def _numbers(value: object, count: int, name: str, what: str) -> list[float]:
@@ -494,6 +498,7 @@ class NaoLegIk:
             clamped=at_limit,
             unknowns=x,
             solve_time_s=time.perf_counter() - started,
+            sole_yaws_rad=(_yaw_of(oml.rotation), _yaw_of(omr.rotation)),
         )
 
     def _step(
@@ -580,6 +585,11 @@ class NaoLegIk:
             elif leg_q[i] >= self._upper[i]:
                 held[LEG_DOF_NAMES[i]] = "upper"
         return held
+
+
+def _yaw_of(rotation: np.ndarray) -> float:
+    """The yaw of a rotation's x axis about the world z axis [rad]."""
+    return math.atan2(float(rotation[1, 0]), float(rotation[0, 0]))
 
 
 def _norm(v: np.ndarray) -> float:
