@@ -1,7 +1,14 @@
-"""Other node outputs: chosen footsteps, the F_est region, RViz markers and diagnostics."""
+"""Other node outputs: chosen footsteps, the F_est region, RViz markers and diagnostics.
+
+Chosen footsteps carry each footstep's yaw in its pose's quaternion (the plan's: IS-MPC does not
+change orientations), as the plans do (msg_adapters.plans). F_est, computed in the support
+footstep's frame when the plan turns (doc/turning.md), is published as the rectangle it is in
+the world's (x_u, y_u) plane, rotated by that frame's yaw.
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -12,9 +19,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ismpc_ros.core.footsteps import FootstepPlan
 
-from .cdr import decode_path, encode_path
+from .cdr import decode_path
 from .errors import MAX_ABS_SI_VALUE, CdrError, MessageError, check_array, check_floats
-from .plans import SOLE_FRAMES, WORLD_FRAME, _pose
+from .plans import SOLE_FRAMES, WORLD_FRAME, _pose, encode_footstep_path
 from .stamps import seconds_to_ns, seconds_to_time
 
 
@@ -24,17 +31,23 @@ def chosen_footsteps_to_path(
     cycle_time_s: float,
     frame_id: str = WORLD_FRAME,
 ) -> Path:
-    """Footsteps j = -1, 0 (realized) and j = 1..F as IS-MPC chose them, stamped t_s^j."""
+    """Footsteps j = -1, 0 (realized) and j = 1..F as IS-MPC chose them, stamped t_s^j.
+
+    Each pose is oriented by its footstep's yaw in the plan.
+    """
     path = Path()
     path.header.stamp = seconds_to_time(cycle_time_s)
     path.header.frame_id = frame_id
     count = 2 + len(chosen_in_world)
     chosen = np.asarray(chosen_in_world, dtype=float).reshape(-1, 2)
     positions = np.vstack([plan.positions_in_world[:2], chosen])
-    for (x, y), side, t in zip(
-        positions.tolist(), plan.sides[:count].tolist(), plan.landing_times_s[:count].tolist()
+    for (x, y), side, t, yaw in zip(
+        positions.tolist(),
+        plan.sides[:count].tolist(),
+        plan.landing_times_s[:count].tolist(),
+        plan.yaws_rad[:count].tolist(),
     ):
-        path.poses.append(_pose(x, y, seconds_to_ns(t), SOLE_FRAMES[int(side)]))
+        path.poses.append(_pose(x, y, seconds_to_ns(t), SOLE_FRAMES[int(side)], yaw))
     return path
 
 
@@ -50,12 +63,15 @@ def chosen_footsteps_to_cdr(
     chosen = np.asarray(chosen_in_world, dtype=float).reshape(-1, 2)
     positions = np.vstack([plan.positions_in_world[:2], chosen])
     poses = [
-        (seconds_to_ns(t) + time_offset_ns, SOLE_FRAMES[int(side)], x, y)
-        for (x, y), side, t in zip(
-            positions.tolist(), plan.sides[:count].tolist(), plan.landing_times_s[:count].tolist()
+        (seconds_to_ns(t) + time_offset_ns, SOLE_FRAMES[int(side)], x, y, yaw)
+        for (x, y), side, t, yaw in zip(
+            positions.tolist(),
+            plan.sides[:count].tolist(),
+            plan.landing_times_s[:count].tolist(),
+            plan.yaws_rad[:count].tolist(),
         )
     ]
-    return encode_path(cycle_time_ns, frame_id, poses)
+    return encode_footstep_path(cycle_time_ns, frame_id, poses)
 
 
 def first_chosen_footstep_cdr(data: bytes) -> tuple[float, float] | None:
@@ -102,25 +118,42 @@ def _first_chosen(
     return x, y
 
 
-def region_to_polygon(
-    bounds: Sequence[float], cycle_time_s: float, frame_id: str = WORLD_FRAME
-) -> PolygonStamped:
-    """F_est (x_u^m, x_u^M, y_u^m, y_u^M) as the rectangle it is in the (x_u, y_u) plane."""
+def region_corners(bounds: Sequence[float], frame_yaw_rad: float = 0.0) -> np.ndarray:
+    """The corners (4, 2) in the world of F_est's rectangle, counter-clockwise.
+
+    bounds (x_u^m, x_u^M, y_u^m, y_u^M) [m] bound R(frame_yaw_rad)^T (x_u, y_u): the corners
+    are rotated by frame_yaw_rad [rad] (the support footstep's yaw; 0 for a straight plan).
+    """
     xmin, xmax, ymin, ymax = (float(b) for b in bounds)
+    corners = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]])
+    if frame_yaw_rad == 0.0:
+        return corners
+    c, s = math.cos(frame_yaw_rad), math.sin(frame_yaw_rad)
+    return corners @ np.array([[c, s], [-s, c]])
+
+
+def region_to_polygon(
+    bounds: Sequence[float],
+    cycle_time_s: float,
+    frame_id: str = WORLD_FRAME,
+    frame_yaw_rad: float = 0.0,
+) -> PolygonStamped:
+    """F_est (x_u^m, x_u^M, y_u^m, y_u^M) as the rectangle it is in the (x_u, y_u) plane.
+
+    With frame_yaw_rad [rad] the bounds are those of R(frame_yaw_rad)^T (x_u, y_u) (the plan
+    turns) and the rectangle is rotated by it (region_corners).
+    """
     msg = PolygonStamped()
     msg.header.stamp = seconds_to_time(cycle_time_s)
     msg.header.frame_id = frame_id
     msg.polygon.points = [
-        Point32(x=xmin, y=ymin),
-        Point32(x=xmax, y=ymin),
-        Point32(x=xmax, y=ymax),
-        Point32(x=xmin, y=ymax),
+        Point32(x=x, y=y) for x, y in region_corners(bounds, frame_yaw_rad).tolist()
     ]
     return msg
 
 
-def polygon_to_region(msg: PolygonStamped) -> tuple[float, float, float, float]:
-    """(x_u^m, x_u^M, y_u^m, y_u^M) of a region polygon.
+def polygon_corners(msg: PolygonStamped) -> np.ndarray:
+    """The points (n, 2) of a region polygon [m], checked as polygon_to_region checks them.
 
     Raises:
         MessageError: no point, or a coordinate not finite or beyond MAX_ABS_SI_VALUE.
@@ -134,6 +167,20 @@ def polygon_to_region(msg: PolygonStamped) -> tuple[float, float, float, float]:
             f"geometry_msgs/PolygonStamped polygon.points[{where[0]}].{'xy'[where[1]]}"
         ),
     )
+    return xy
+
+
+def polygon_to_region(msg: PolygonStamped) -> tuple[float, float, float, float]:
+    """(x_u^m, x_u^M, y_u^m, y_u^M) of a region polygon: its bounding box on the world axes.
+
+    The region itself for a straight plan; for a rotated F_est (a turning plan) the box around
+    it (polygon_corners gives the rectangle).
+
+    Raises:
+        MessageError: no point, or a coordinate not finite or beyond MAX_ABS_SI_VALUE.
+
+    """
+    xy = polygon_corners(msg)
     (xmin, ymin), (xmax, ymax) = xy.min(axis=0).tolist(), xy.max(axis=0).tolist()
     return xmin, xmax, ymin, ymax
 
@@ -158,26 +205,32 @@ def gait_markers(
     zmp: Sequence[float],
     xu: Sequence[float],
     footprint_m: tuple[float, float],
-    region: Sequence[float] | None,
+    region: Sequence[float] | np.ndarray | None,
     com_height_m: float,
     frame_id: str = WORLD_FRAME,
 ) -> MarkerArray:
-    """RViz markers: footsteps, CoM, ZMP, x_u and the F_est rectangle."""
+    """RViz markers: footsteps (oriented), their headings, CoM, ZMP, x_u and F_est.
+
+    Each footstep is a footprint box turned by its pose's orientation (its yaw) and an arrow
+    along its x axis (namespace ``footstep_headings``). region: F_est's bounds
+    (x_u^m, x_u^M, y_u^m, y_u^M), or its corners (n, 2) in the world (polygon_corners).
+    """
     stamp = seconds_to_time(cycle_time_s)
     out = MarkerArray()
     for i, pose in enumerate(footsteps.poses):
         left = pose.header.frame_id == SOLE_FRAMES[1]
-        m = _marker(
-            "footsteps",
-            i,
-            Marker.CUBE,
-            stamp,
-            frame_id,
-            (0.1, 0.3, 0.9, 0.6) if left else (0.9, 0.2, 0.2, 0.6),
-        )
+        rgba = (0.1, 0.3, 0.9, 0.6) if left else (0.9, 0.2, 0.2, 0.6)
+        m = _marker("footsteps", i, Marker.CUBE, stamp, frame_id, rgba)
         m.pose.position = pose.pose.position
+        m.pose.orientation = pose.pose.orientation
         m.scale.x, m.scale.y, m.scale.z = footprint_m[0], footprint_m[1], 0.005
         out.markers.append(m)
+        arrow = _marker("footstep_headings", i, Marker.ARROW, stamp, frame_id, rgba[:3] + (1.0,))
+        arrow.pose.position = pose.pose.position
+        arrow.pose.orientation = pose.pose.orientation
+        # shaft length, width and height of an arrow given by its pose
+        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.6 * footprint_m[0], 0.01, 0.01
+        out.markers.append(arrow)
     for name, point, z, rgba in (
         ("com", com, com_height_m, (0.1, 0.1, 0.1, 1.0)),
         ("zmp", zmp, 0.0, (0.1, 0.7, 0.2, 1.0)),
@@ -193,14 +246,11 @@ def gait_markers(
         out.markers.append(m)
     if region is not None:
         m = _marker("f_est", 0, Marker.LINE_STRIP, stamp, frame_id, (0.0, 0.6, 0.3, 1.0))
-        xmin, xmax, ymin, ymax = (float(b) for b in region)
-        m.points = [
-            Point(x=xmin, y=ymin),
-            Point(x=xmax, y=ymin),
-            Point(x=xmax, y=ymax),
-            Point(x=xmin, y=ymax),
-            Point(x=xmin, y=ymin),
-        ]
+        corners = np.asarray(region, dtype=float)
+        if corners.ndim == 1:
+            corners = region_corners(corners)
+        m.points = [Point(x=x, y=y) for x, y in corners.tolist()]
+        m.points.append(Point(x=float(corners[0, 0]), y=float(corners[0, 1])))
         m.scale.x = 0.005
         out.markers.append(m)
     return out

@@ -6,6 +6,13 @@ t_{k+3}, .. (time_from_start 2 delta, 3 delta, ..; core/reference_preview.py), w
 follows only when the next reference is late. Translations are positions in the world frame,
 velocities the linear velocities; the ZMP velocity is the IS-MPC input held over
 [t_k, t_{k+1}) (and, in the preview, over each following period).
+
+Each sole's rotation is its yaw about the world z axis (a quaternion about z, doc/turning.md):
+ReferenceSample.sole_yaws_rad, one row (l_sole, r_sole) per point. A reference whose rotations
+are all the identity (every straight walk, and every message before yaws existed) is written and
+read as before, its yaws 0. A sole rotation that is not a flat unit quaternion is refused
+(MessageError naming the point, the joint and the value); the com and zmp rotations are not used.
+Quaternions carry yaws modulo 2 pi: decoded yaws are in (-pi, pi].
 """
 
 from __future__ import annotations
@@ -18,13 +25,18 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Transform, Twist
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from .cdr import decode_multidof, encode_multidof
+from .cdr import CdrReader, CdrWriter, encode_multidof
 from .errors import CdrError, MessageError, check_array, check_stamp_ns
+from .plans import quaternion_yaw, yaw_to_quaternion
 from .stamps import checked_time_ns, seconds_to_ns, seconds_to_time
 
 JOINTS = ("com", "zmp", "l_sole", "r_sole")
+#: the joints whose rotation is a yaw (the columns of ReferenceSample.sole_yaws_rad)
+SOLES = ("l_sole", "r_sole")
+_SOLE_ROWS = (JOINTS.index(SOLES[0]), JOINTS.index(SOLES[1]))
 #: the most points a reference may have: t_k, t_{k+1} and a preview of up to 62 periods
 MAX_POINTS = 64
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -32,6 +44,10 @@ class ReferenceSample:
     """Positions (4, 3) and velocities (4, 3) of JOINTS at t_k and at t_{k+1}.
 
     ``preview``: the (positions, velocities) tables of t_{k+2}, t_{k+3}, .. (empty: none).
+    ``sole_yaws_rad``: the soles' yaws about the world z axis [rad], shape
+    (2 + len(preview), 2): row i for point i (0: t_k, 1: t_{k+1}, then the preview's), columns
+    (l_sole, r_sole); None: every sole at yaw 0 (a straight walk). Decoded messages always
+    have it (zeros for identity rotations).
     """
 
     t_ns: int
@@ -41,6 +57,17 @@ class ReferenceSample:
     positions_next: np.ndarray
     velocities_next: np.ndarray
     preview: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    sole_yaws_rad: np.ndarray | None = None
+
+    def sole_yaws(self, point: int = 0) -> np.ndarray:
+        """(l_sole, r_sole) yaws [rad] at point `point` (0: t_k, 1: t_{k+1}, 2..: preview)."""
+        if self.sole_yaws_rad is None:
+            return np.zeros(2)
+        return self.sole_yaws_rad[point]
+
+    def sole_yaw(self, name: str, which: str = "now") -> float:
+        """Yaw [rad] of sole `name` (l_sole, r_sole) at t_k ("now") or t_{k+1} ("next")."""
+        return float(self.sole_yaws(0 if which == "now" else 1)[SOLES.index(name)])
 
     @property
     def zmp_velocity_mps(self) -> np.ndarray:
@@ -58,14 +85,24 @@ def _duration(t_s: float) -> Duration:
     return Duration(sec=sec, nanosec=nanosec)
 
 
+def _rotations(yaws: np.ndarray | None) -> list[tuple[float, float, float, float]]:
+    """The quaternions of JOINTS at one point, the soles' from their yaws (l_sole, r_sole)."""
+    out = [_IDENTITY] * len(JOINTS)
+    if yaws is not None:
+        for row, yaw in zip(_SOLE_ROWS, yaws.tolist()):
+            out[row] = yaw_to_quaternion(yaw)
+    return out
+
+
 def _point(
-    positions: np.ndarray, velocities: np.ndarray, t_s: float
+    positions: np.ndarray, velocities: np.ndarray, t_s: float, yaws: np.ndarray | None = None
 ) -> MultiDOFJointTrajectoryPoint:
     point = MultiDOFJointTrajectoryPoint()
-    for p, v in zip(positions.tolist(), velocities.tolist()):
+    for p, v, q in zip(positions.tolist(), velocities.tolist(), _rotations(yaws)):
         tf = Transform()
         tf.translation.x, tf.translation.y, tf.translation.z = p
-        tf.rotation.w = 1.0
+        r = tf.rotation
+        r.x, r.y, r.z, r.w = q
         point.transforms.append(tf)
         tw = Twist()
         tw.linear.x, tw.linear.y, tw.linear.z = v
@@ -80,32 +117,54 @@ def reference_to_msg(sample: ReferenceSample, frame_id: str = "world") -> MultiD
     msg.header.stamp = seconds_to_time(sample.t_ns * 1e-9)
     msg.header.frame_id = frame_id
     msg.joint_names = list(JOINTS)
+    yaws = sample.sole_yaws_rad
     msg.points = [
-        _point(sample.positions_now, sample.velocities_now, 0.0),
-        _point(sample.positions_next, sample.velocities_next, sample.delta_s),
+        _point(sample.positions_now, sample.velocities_now, 0.0, _row(yaws, 0)),
+        _point(sample.positions_next, sample.velocities_next, sample.delta_s, _row(yaws, 1)),
     ] + [
-        _point(positions, velocities, (j + 2) * sample.delta_s)
+        _point(positions, velocities, (j + 2) * sample.delta_s, _row(yaws, j + 2))
         for j, (positions, velocities) in enumerate(sample.preview)
     ]
     return msg
 
 
+def _row(yaws: np.ndarray | None, i: int) -> np.ndarray | None:
+    return None if yaws is None else yaws[i]
+
+
 def reference_to_cdr(sample: ReferenceSample, frame_id: str = "world") -> bytes:
-    """The reference message of a sample, serialized directly (as reference_to_msg)."""
+    """The reference message of a sample, serialized directly (as reference_to_msg).
+
+    Without sole yaws (None or all 0) the bytes are those of before yaws existed.
+    """
     delta_ns = seconds_to_ns(sample.delta_s)
-    return encode_multidof(
-        sample.t_ns,
-        frame_id,
-        JOINTS,
-        (
-            (sample.positions_now, sample.velocities_now, 0),
-            (sample.positions_next, sample.velocities_next, delta_ns),
-            *(
-                (positions, velocities, (j + 2) * delta_ns)
-                for j, (positions, velocities) in enumerate(sample.preview)
-            ),
+    points = (
+        (sample.positions_now, sample.velocities_now, 0),
+        (sample.positions_next, sample.velocities_next, delta_ns),
+        *(
+            (positions, velocities, (j + 2) * delta_ns)
+            for j, (positions, velocities) in enumerate(sample.preview)
         ),
     )
+    yaws = sample.sole_yaws_rad
+    if yaws is None or not np.any(yaws):
+        return encode_multidof(sample.t_ns, frame_id, JOINTS, points)
+    w = CdrWriter()
+    w.header(sample.t_ns, frame_id)
+    w.u32(len(JOINTS))
+    for name in JOINTS:
+        w.string(name)
+    w.u32(len(points))
+    for i, (translations, velocities, from_start_ns) in enumerate(points):
+        w.u32(len(JOINTS))
+        for (x, y, z), q in zip(translations.tolist(), _rotations(yaws[i])):
+            w.doubles((x, y, z, *q))
+        w.u32(len(JOINTS))
+        for x, y, z in velocities.tolist():
+            w.doubles((x, y, z, 0.0, 0.0, 0.0))
+        w.u32(0)  # accelerations
+        w.stamp_ns(from_start_ns)
+    return w.getvalue()
 
 
 def cdr_to_reference(data: bytes) -> ReferenceSample:
@@ -115,7 +174,30 @@ def cdr_to_reference(data: bytes) -> ReferenceSample:
         CdrError: (a MessageError) a malformed buffer, or as msg_to_reference.
 
     """
-    stamp, _, names, points = decode_multidof(data)
+    r = CdrReader(data, _KIND)
+    stamp, _ = r.header()
+    names = [r.string("joint_names[]") for _ in range(r.count(5, "joint_names"))]
+    points = []
+    for _ in range(r.count(20, "points")):
+        # a sequence of n Transforms (Twists) is 7n (6n) consecutive doubles: one unpack each
+        n = r.count(56, "points[].transforms")
+        transforms = r.doubles(7 * n, "points[].transforms") if n else ()
+        m = r.count(48, "points[].velocities")
+        velocities = r.doubles(6 * m, "points[].velocities") if m else ()
+        accelerations = r.count(48, "points[].accelerations")
+        if accelerations:  # not used: skipped (an empty sequence has no padding)
+            r.align(8)
+            r.pos += 48 * accelerations
+        from_start = r.stamp_ns("points[].time_from_start")
+        table = np.array(transforms, dtype=float).reshape(n, 7)
+        points.append(
+            (
+                table[:, :3],
+                np.array(velocities, dtype=float).reshape(m, 6)[:, :3],
+                from_start,
+                table[:, 3:],
+            )
+        )
     return _sample(stamp, names, points, CdrError)
 
 
@@ -146,6 +228,13 @@ def msg_to_reference(msg: MultiDOFJointTrajectory) -> ReferenceSample:
                 checked_time_ns(
                     point.time_from_start, f"{_KIND} points[{i}].time_from_start", signed=True
                 ),
+                np.array(
+                    [
+                        [t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w]
+                        for t in point.transforms
+                    ],
+                    dtype=float,
+                ).reshape(-1, 4),
             )
         )
     return _sample(
@@ -163,10 +252,13 @@ _TABLES = ("transforms", "velocities")
 def _sample(
     stamp_ns: int,
     names: Sequence[str],
-    points: Sequence[tuple[np.ndarray, np.ndarray, int]],
+    points: Sequence[tuple[np.ndarray, np.ndarray, int, np.ndarray]],
     error: type[MessageError],
 ) -> ReferenceSample:
-    """The checked sample of a reference's joint names and points (as decode_multidof's).
+    """The checked sample of a reference's joint names and points.
+
+    Each point: translations (n, 3), linear velocities (m, 3), time_from_start [ns] and
+    rotations (n, 4) as quaternions (x, y, z, w).
 
     Raises:
         MessageError: (or `error`) as msg_to_reference.
@@ -180,7 +272,7 @@ def _sample(
             len(points),
             f"two points (t_k and t_k+1) and at most {MAX_POINTS - 2} of preview expected",
         )
-    for i, (translations, velocities, _) in enumerate(points):
+    for i, (translations, velocities, _, _) in enumerate(points):
         for name, table in zip(_TABLES, (translations, velocities)):
             if len(table) != len(JOINTS):
                 raise error(
@@ -206,7 +298,37 @@ def _sample(
                 f"must be {j} x points[1]'s ({j * next_ns} ns)",
             )
     preview = tuple((tables[2 * j], tables[2 * j + 1]) for j in range(2, len(points)))
-    return ReferenceSample(stamp_ns, next_ns * 1e-9, *tables[:4], preview)
+    return ReferenceSample(
+        stamp_ns, next_ns * 1e-9, *tables[:4], preview, _sole_yaws(points, error)
+    )
+
+
+def _sole_yaws(
+    points: Sequence[tuple[np.ndarray, np.ndarray, int, np.ndarray]], error: type[MessageError]
+) -> np.ndarray:
+    """The soles' yaws (len(points), 2) [rad] of the points' rotations (zeros: identities).
+
+    Raises:
+        MessageError: (or `error`) a sole rotation that is not a flat unit quaternion, naming
+            the point, the joint and the quaternion.
+
+    """
+    soles = np.array([point[3][list(_SOLE_ROWS)] for point in points])  # (P, 2, 4)
+    yaws = np.zeros(soles.shape[:2])
+    if (soles[..., :3] == 0.0).all() and (soles[..., 3] == 1.0).all():
+        return yaws
+    for i, pair in enumerate(soles.tolist()):
+        for j, q in enumerate(pair):
+            yaw, reason = quaternion_yaw(q)
+            if yaw is None:
+                row = _SOLE_ROWS[j]
+                raise error(
+                    f"{_KIND} points[{i}].transforms[{row}] ({JOINTS[row]}).rotation",
+                    tuple(q),
+                    reason,
+                )
+            yaws[i, j] = yaw
+    return yaws
 
 
 def _entry_field(where: tuple[int, ...]) -> str:
