@@ -18,6 +18,7 @@ them (matplotlib, Agg).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,8 @@ class BodyWalkSettings:
     Attributes:
         duration_s: walk duration [s] (controller time).
         velocity_mps: the walk's velocity command (x, y) [m/s]; None stands.
+        yaw_rate_rad_s: the commanded yaw rate [rad/s]; with velocity_mps a twist in the
+            robot's base frame (ClosedLoop); the soles' yaws go to the bridge (0: straight).
         sta: with the step timing adapter.
         urdf_path: the body's URDF (None: the package's NAO model); the plan (IK) model is
             always the package's.
@@ -77,11 +80,18 @@ class BodyWalkSettings:
             each 12 ms packet: joint angles, IMU, sole wrenches; robots/nao/leg_odometry.py),
             the latest packet before t_k carried forward to t_k by its velocity.
         tilt_time_constant_s: the estimator's tilt filter (leg_odometry.TiltFilter; 0: off).
+        anchor_yaw: with anchor_on_support, also turn the measurement about the support sole
+            so that the measured frame's support sole has its planned yaw (the body's or the
+            odometry's sole yaw against the plan's; the feet slip in yaw while turning, and
+            a heading error of a few degrees moves the CoM relative to the feet by
+            millimetres). None: on when the walk turns (yaw_rate_rad_s not 0), off for a
+            straight walk (as the graph's ground_truth_state_node measures it).
 
     """
 
     duration_s: float = 20.0
     velocity_mps: tuple[float, float] | None = (0.1, 0.0)
+    yaw_rate_rad_s: float = 0.0
     sta: bool = True
     urdf_path: str | None = None
     push: tuple[float, float, float, float] | None = None
@@ -100,6 +110,7 @@ class BodyWalkSettings:
     config_changes: dict[str, Any] = field(default_factory=dict)
     state_source: str = "ground_truth"
     tilt_time_constant_s: float = 0.0
+    anchor_yaw: bool | None = None
 
     def __post_init__(self) -> None:
         if self.state_source not in STATE_SOURCES:
@@ -147,7 +158,10 @@ def _tables(
 
 
 def standing_posture(
-    config: Any, bridge_settings: BridgeSettings | None = None, velocity_mps=None
+    config: Any,
+    bridge_settings: BridgeSettings | None = None,
+    velocity_mps=None,
+    yaw_rate_rad_s: float = 0.0,
 ) -> tuple[dict[str, float], tuple[float, float]]:
     """What the bridge commands standing at the start of a walk, and the feet's midpoint.
 
@@ -155,7 +169,7 @@ def standing_posture(
     CoM at rest over the feet of the standing start), and the (x, y) midpoint of those feet,
     where MujocoBody.reset places the body.
     """
-    loop = ClosedLoop(config, velocity_mps=velocity_mps)
+    loop = ClosedLoop(config, velocity_mps=velocity_mps, yaw_rate_rad_s=yaw_rate_rad_s)
     feet = standing_feet(loop.schedule)
     state = loop.state
     zero = np.zeros(3)
@@ -190,6 +204,61 @@ def body_bridge_settings(s: BodyWalkSettings) -> BridgeSettings:
     return replace(s.bridge, continuous_reference=s.continuous_reference, com_correction_gain=gain)
 
 
+def _yaw(rotation: np.ndarray) -> float:
+    """The yaw of a rotation matrix's x axis about the world z axis [rad]."""
+    return float(np.arctan2(rotation[1, 0], rotation[0, 0]))
+
+
+def reference_yaws(
+    record: dict[str, Any], loop: ClosedLoop
+) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+    """The soles' yaws (left, right) of a tick's reference at t_k and t_{k+1}, and their rates.
+
+    At t_k the support foot's yaw (the gait generator's, unchanged over the tick) and the
+    swing foot's of the record; at t_{k+1} the gait generator's after the tick
+    (GaitGenerator.foot_yaws). The rates [rad/s] are the swing foot's at t_{k+1} and 0 for
+    the support, for both rows, as the sole velocities are.
+    """
+    side = int(record["support_side"])
+    after = loop.gait.foot_yaws
+    now = {side: float(after.get(side, 0.0)), -side: float(record.get("swing_foot_yaw", 0.0))}
+    rates = {side: 0.0, -side: float(loop.swing.yaw_rate_rad_s)}
+    return (
+        (now[LEFT], now[RIGHT]),
+        (float(after.get(LEFT, 0.0)), float(after.get(RIGHT, 0.0))),
+        (rates[LEFT], rates[RIGHT]),
+    )
+
+
+def _turn(angle_rad: float) -> np.ndarray:
+    """The 2 x 2 rotation by an angle [rad]."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s], [s, c]])
+
+
+def yaw_aligned(truth: GroundTruth, side: int | None, offset_rad: float) -> GroundTruth:
+    """The measurement turned by offset_rad about the sole of ``side`` (None: unchanged).
+
+    The CoM position about that sole and the CoM velocity; the soles stay where they are,
+    so GroundTruthState.anchored then places the CoM where the plan has it relative to the
+    support sole in position and yaw.
+    """
+    if side is None or offset_rad == 0.0:
+        return truth
+    turn = _turn(offset_rad)
+    sole = np.asarray(truth.sole_xy(side), dtype=float)[:2]
+    com = np.array(truth.com_position_m, dtype=float)
+    velocity = np.array(truth.com_velocity_mps, dtype=float)
+    com[:2] = sole + turn @ (com[:2] - sole)
+    velocity[:2] = turn @ velocity[:2]
+    return GroundTruth(com, velocity, truth.left_sole_xy_m, truth.right_sole_xy_m)
+
+
+def body_sole_yaw(body: MujocoBody, side: int) -> float:
+    """The yaw of the body's sole of a side (core.footsteps.LEFT or RIGHT), world [rad]."""
+    return _yaw(body.sole_pose(0 if side == LEFT else 1)[1])
+
+
 def body_ground_truth(body: MujocoBody) -> GroundTruth:
     """The body's ground truth now: CoM, its velocity and the sole origins (world)."""
     com, velocity = body.com()
@@ -213,6 +282,7 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
         config,
         velocity_mps=s.velocity_mps,
         timing_adapter=StepTimingAdapter(config) if s.sta else None,
+        yaw_rate_rad_s=s.yaw_rate_rad_s,
     )
     bridge = NaoBridge(body_bridge_settings(s))
     estimator = GroundTruthState(
@@ -228,7 +298,7 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
     body = MujocoBody(
         s.urdf_path or nao_urdf_path(), s.constants or nao_body_constants(), s.options, pendulum
     )
-    posture, midpoint = standing_posture(config, s.bridge, s.velocity_mps)
+    posture, midpoint = standing_posture(config, s.bridge, s.velocity_mps, s.yaw_rate_rad_s)
     body.reset(posture, sole_midpoint_xy_m=midpoint)
     body.step_to(t0)
     if s.push is not None:
@@ -261,10 +331,18 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             "candidate_landing",
             "support_side",
             "sta_status",
+            "left_yaw_ref",
+            "right_yaw_ref",
+            "left_yaw_body",
+            "right_yaw_body",
         )
     }
     commands: dict[str, list] = {k: [] for k in ("t", "com_error", "joint_error")}
     predicted = loop.state[:, 0].copy()
+    planned_yaws = dict(loop.gait.foot_yaws)
+    anchor_yaw = s.anchor_on_support and (
+        s.yaw_rate_rad_s != 0.0 if s.anchor_yaw is None else s.anchor_yaw
+    )
     failure = None
     com_ref_height = z_c + s.bridge.com_height_offset_m
     for k in range(int(round(s.duration_s / delta))):
@@ -274,20 +352,33 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             assert odometry.last is not None
             measured = measurement_at(odometry.last, t_k)
             side = odometry.last.support_side
+            heading = np.eye(2)  # the truth read in the odometry's frame
+            if anchor_yaw:  # turning: its heading has not seen the feet's yaw slips
+                heading = _turn(odometry.anchor_yaw - body_sole_yaw(body, side))
             checks["estimator_com_error"].append(
                 (measured.com_position_m[:2] - measured.sole_xy(side))
-                - (truth.com_position_m[:2] - truth.sole_xy(side))
+                - heading @ (truth.com_position_m[:2] - truth.sole_xy(side))
             )
             checks["estimator_velocity_error"].append(
-                measured.com_velocity_mps[:2] - truth.com_velocity_mps[:2]
+                measured.com_velocity_mps[:2] - heading @ truth.com_velocity_mps[:2]
             )
             truth = measured
+        if anchor_yaw:  # the measurement turned so the support sole has its planned yaw
+            frame_side = estimator.support_side if odometry is None else odometry.anchor_side
+            if frame_side is not None:
+                measured_yaw = (
+                    body_sole_yaw(body, frame_side) if odometry is None else odometry.anchor_yaw
+                )
+                truth = yaw_aligned(
+                    truth, estimator.support_side, planned_yaws[frame_side] - measured_yaw
+                )
         com = estimator.anchored(truth)
         com_velocity = np.asarray(truth.com_velocity_mps)
         if s.feedback:  # the LIP's prediction of t_k corrected by the measurement
             estimator.set_prediction(loop.state)
             loop.state = estimator.estimate(truth)
         measured_state = loop.state.copy()
+        planned_yaws = dict(loop.gait.foot_yaws)  # t_k's: the plan of the next measurement
         record = loop.step()
         if "fell" in record:
             failure = f"controller: {record['fell']} at t = {t_k:.2f} s"
@@ -297,6 +388,7 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
         estimator.set_support(side, left_now if side == LEFT else right_now)
         after = dict(record, swing_foot=loop.swing.position.tolist())
         left_next, right_next = feet_in_world(after)
+        yaws_now, yaws_next, yaw_rates = reference_yaws(record, loop)
         # the tables the gait generator publishes: the state of t_k, the prediction of
         # t_{k+1}, the feet at both and the swing velocity of t_{k+1}
         velocity = {LEFT: np.zeros(3), RIGHT: np.zeros(3)}
@@ -337,15 +429,35 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             ("candidate_landing", record["candidate_next_landing_s"]),
             ("support_side", side),
             ("sta_status", record.get("sta_status", "")),
+            ("left_yaw_ref", yaws_now[0]),
+            ("right_yaw_ref", yaws_now[1]),
+            ("left_yaw_body", _yaw(body.sole_pose(0)[1])),
+            ("right_yaw_body", _yaw(body.sole_pose(1)[1])),
         ):
             ticks[name].append(value)
         predicted = loop.state[:, 0].copy()
+        turning = any(yaws_now + yaws_next + yaw_rates)  # else None: straight, as before
         bridge.add_reference(
-            gait_reference(k * delta_ns, delta_ns, now[0], now[1], nxt[0], nxt[1]), wall_time_s=0.0
+            gait_reference(
+                k * delta_ns,
+                delta_ns,
+                now[0],
+                now[1],
+                nxt[0],
+                nxt[1],
+                sole_yaws_rad=[yaws_now, yaws_next] if turning else None,
+                sole_yaw_rates_radps=[yaw_rates, yaw_rates] if turning else None,
+            ),
+            wall_time_s=0.0,
         )
         for command in bridge.due_commands((k + 1) * delta_ns - 1, wall_time_s=0.0):
             body.step_to(t0 + max(command.t_ns * 1e-9 - s.command_lead_s, t_k))
-            measured = estimator.anchored(body_ground_truth(body))
+            truth = body_ground_truth(body)
+            if anchor_yaw and estimator.support_side is not None:
+                side = estimator.support_side
+                body_yaw = body_sole_yaw(body, side)
+                truth = yaw_aligned(truth, side, planned_yaws[side] - body_yaw)
+            measured = estimator.anchored(truth)
             target = command.targets[0]
             commands["t"].append(command.t_ns * 1e-9)
             commands["com_error"].append(np.hypot(*(measured[:2] - target[:2])))
