@@ -6,18 +6,22 @@ j = -1..N with their timing on ``candidate_timing``. The window of t_k depends o
 cycle k-1 only, never on the measured state of t_k: cycle k runs as soon as they are in, ahead
 of ``com_state`` of t_k, which keeps this node off the state -> reference path (only cycle 0
 waits for ``com_state``).
-Candidates come from ``footstep_plan`` (nav_msgs/Path from another node) or, when no plan is
-given, from ``cmd_vel`` through the core's velocity planner. The adapted timing of the previous
+Candidates come from ``footstep_plan`` (nav_msgs/Path from another node, poses in the world
+frame, each footstep's yaw its quaternion's) or, when no plan is given, from ``cmd_vel`` through
+the core's velocity planner: a geometry_msgs/Twist in the robot's base frame (linear.x/y [m/s],
+angular.z [rad/s]; the frame of the footstep each step starts from), orientations planned first
+(doc/turning.md). The adapted timing of the previous
 cycle (``adapted_timing``) is applied first: the next landing moves and the later timestamps
 shift by the same amount.
 
 Inputs are checked at the boundary: a footstep plan is checked against the running walk (no
 stamp in the past, no landing before the current double support ends, steps within the
-kinematic limits; core.plan_checks) and refused whole with an ERROR diagnostic naming the
-footstep, the field and the value, the last valid plan being kept; a ``cmd_vel`` beyond the
-limits the kinematics allow is clamped with a WARN. A finite plan ends standing, feet together.
-When ``adapted_timing`` stalls (the STA node died), the cycle goes on without it after
-``watchdog_periods`` periods. A node restarted into a running walk does not know the walk and
+kinematic limits and the per-step rotation limit; core.plan_checks) and refused whole with an
+ERROR diagnostic naming the footstep, the field and the value, the last valid plan being kept;
+a ``cmd_vel`` beyond the limits the kinematics and max_step_yaw_rad allow is clamped
+(plan_checks.clamp_command) with a WARN, once per command asked. A finite plan ends standing,
+feet together. When ``adapted_timing`` stalls (the STA node died), the cycle goes on without it
+after ``watchdog_periods`` periods. A node restarted into a running walk does not know the walk and
 refuses to take over (the graph then stops safely).
 
 A managed (lifecycle) node (nodes/lifecycle.py, doc/lifecycle.md). It says where the walk is on
@@ -28,6 +32,8 @@ deactivate while walking requests the stop itself; the landing needs the chain r
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
@@ -37,10 +43,11 @@ from ismpc_ros.core.candidate_generator import VelocityFootstepGenerator
 from ismpc_ros.core.errors import IsmpcError
 from ismpc_ros.core.footsteps import RIGHT, timing_adaptation
 from ismpc_ros.core.gait import GaitSchedule
-from ismpc_ros.core.plan_checks import check_plan_against_window, clamp_velocity
+from ismpc_ros.core.plan_checks import check_plan_against_window, clamp_command
 from msg_adapters.cdr import restamp
+from msg_adapters.errors import check_floats
 from msg_adapters.outputs import first_chosen_footstep_cdr
-from msg_adapters.plans import path_to_candidates, plan_to_cdr
+from msg_adapters.plans import path_to_candidates, plan_to_cdr, unwrap_yaw
 from msg_adapters.state import twist_to_velocity
 
 from .common import (
@@ -136,6 +143,8 @@ class FootstepPlanNode(ChainNode):
         self.stop_reason: str | None = None
         self.plan_errors = 0
         self.clamped_commands = 0
+        #: the last command asked that was clamped (its WARN is not repeated)
+        self.last_clamped: tuple[float, float, float] | None = None
         watched = ("footsteps", "adapted_timing") if self.wait_adapted else ("footsteps",)
         #: a stalled adapted timing is waited for this long before cycles go on without it [s]
         self.fallback_s = fallback_after_s(watchdog_periods, self.config.sampling_time_s)
@@ -211,11 +220,13 @@ class FootstepPlanNode(ChainNode):
             return  # landing times in ROS time: read once the walk's origin is known
         t = self.now_s()
         try:
-            footsteps = path_to_candidates(
-                msg,
-                self.config.double_support_ratio,
-                self.config.step_duration_s,
-                self.walk.offset_ns,
+            footsteps = self.aligned(
+                path_to_candidates(
+                    msg,
+                    self.config.double_support_ratio,
+                    self.config.step_duration_s,
+                    self.walk.offset_ns,
+                )
             )
             window = self.schedule.window(t)
             check_plan_against_window(
@@ -229,6 +240,20 @@ class FootstepPlanNode(ChainNode):
         self.external_plan = True
         self.schedule.generator = None  # the plan is followed as given, not extended
         self.get_logger().info(f"following an external plan of {len(footsteps)} footsteps")
+
+    def aligned(self, footsteps: list) -> list:
+        """The plan's yaws shifted by the multiple of 2 pi that puts them near the walk's.
+
+        A quaternion gives a yaw modulo 2 pi (msg_adapters.plans); the schedule's yaws go on
+        past pi when the robot turns round, so the plan is read near the support footstep's.
+        """
+        if not any(fs.yaw_rad for fs in footsteps):
+            return footsteps
+        first = footsteps[0].yaw_rad
+        shift = unwrap_yaw(first, self.schedule.support.yaw_rad) - first
+        if shift == 0.0:
+            return footsteps
+        return [replace(fs, yaw_rad=fs.yaw_rad + shift) for fs in footsteps]
 
     def on_walk_stop(self, msg: String) -> None:
         """Stop the walk (a stale state, a supervisor): land the swing foot, close, stand."""
@@ -254,29 +279,50 @@ class FootstepPlanNode(ChainNode):
         )
 
     def on_cmd_vel(self, msg: Twist) -> None:
-        """A new velocity: candidates after the current swing target are regenerated."""
+        """A new twist (base frame): candidates after the current swing target are regenerated.
+
+        linear.x/y [m/s] and angular.z [rad/s] in the robot's base frame; the other components
+        are not used. Clamped to the limits (plan_checks.clamp_command) with a WARN, once per
+        command asked; a non-finite one is refused (ERROR) and the last command kept.
+        """
         if self.external_plan:
             return
         t = self.now_s()
         try:
-            velocity, clamped = clamp_velocity(self.config, twist_to_velocity(msg))
+            asked_velocity = twist_to_velocity(msg)
+            asked_yaw_rate = float(msg.angular.z)
+            check_floats((asked_yaw_rate,), "geometry_msgs/Twist angular.z")
+            velocity, yaw_rate, clamped = clamp_command(
+                self.config, asked_velocity, asked_yaw_rate
+            )
         except IsmpcError as exc:
             self.health.reject(t, "cmd_vel", exc)
             return
+        asked = (*asked_velocity, asked_yaw_rate)
         if clamped:
             self.clamped_commands += 1
-            asked = (msg.linear.x, msg.linear.y)
-            self.get_logger().warn(
-                f"cmd_vel {asked} m/s beyond the kinematic limits: "
-                f"clamped to ({velocity[0]:.4f}, {velocity[1]:.4f}) m/s"
-            )
-            self.health.publish(
-                t,
-                WARN,
-                "cmd_vel clamped",
-                {"cmd_vel_requested_mps": list(asked), "cmd_vel_clamped_mps": list(velocity)},
-            )
+            if asked != self.last_clamped:
+                self.last_clamped = asked
+                self.get_logger().warn(
+                    f"cmd_vel (vx, vy) = {asked_velocity} m/s, wz = {asked_yaw_rate} rad/s "
+                    f"beyond the limits: clamped to ({velocity[0]:.4f}, {velocity[1]:.4f}) "
+                    f"m/s, {yaw_rate:.4f} rad/s"
+                )
+                self.health.publish(
+                    t,
+                    WARN,
+                    "cmd_vel clamped",
+                    {
+                        "cmd_vel_requested_mps": list(asked_velocity),
+                        "cmd_vel_clamped_mps": list(velocity),
+                        "cmd_vel_requested_rad_s": asked_yaw_rate,
+                        "cmd_vel_clamped_rad_s": yaw_rate,
+                    },
+                )
+        if velocity == self.velocity.velocity_mps and yaw_rate == self.velocity.yaw_rate_rad_s:
+            return  # the command the walk follows already (a command republished)
         self.velocity.velocity_mps = velocity
+        self.velocity.yaw_rate_rad_s = yaw_rate
         self.schedule.regenerate_after_next()
 
     # --- cycle ----------------------------------------------------------------------------------
@@ -407,6 +453,7 @@ class FootstepPlanNode(ChainNode):
                 {
                     "source": "footstep_plan" if self.external_plan else "cmd_vel",
                     "velocity_mps": list(self.velocity.velocity_mps),
+                    "yaw_rate_rad_s": self.velocity.yaw_rate_rad_s,
                     "candidates": plan.num_candidates,
                     "rejected_plans": self.plan_errors,
                     "clamped_commands": self.clamped_commands,

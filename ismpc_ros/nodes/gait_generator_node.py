@@ -7,6 +7,12 @@ chosen ``footsteps`` (nav_msgs/Path), the planned ZMP over the horizon (``planne
 ``markers`` and ``/diagnostics``. The ZMP is the controller's own state (integrated from its
 commands); the CoM is measured.
 
+Turning: the plan's footstep yaws (its poses' quaternions) go to IS-MPC and the swing foot as
+the core takes them (doc/turning.md); a quaternion gives them modulo 2 pi, so the plan is first
+aligned with the feet's own yaws (msg_adapters.plans.align_yaws). Each sole's yaw goes out in
+its transform's rotation in ``reference`` (and its preview), the chosen footsteps' in their
+poses, and the markers show each footstep's orientation.
+
 Degrading instead of stalling: a state that is malformed or out of range is rejected (ERROR) and
 the model's prediction from the previous cycle stands in for it; an adapted timing that stops
 coming (the STA node died) is replaced by the candidate timing of the same cycle after
@@ -28,7 +34,7 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ismpc_ros.core.errors import IsmpcError
+from ismpc_ros.core.errors import IsmpcError, StateError
 from ismpc_ros.core.footsteps import LEFT, RIGHT
 from ismpc_ros.core.gait import GaitSchedule
 from ismpc_ros.core.gait_generator import GaitGenerator
@@ -42,9 +48,9 @@ from msg_adapters.outputs import (
     chosen_footsteps_to_cdr,
     chosen_footsteps_to_path,
     gait_markers,
-    polygon_to_region,
+    polygon_corners,
 )
-from msg_adapters.plans import WORLD_FRAME
+from msg_adapters.plans import WORLD_FRAME, align_yaws
 from msg_adapters.references import JOINTS, MAX_POINTS, ReferenceSample, reference_to_cdr
 from msg_adapters.stamps import seconds_to_ns
 from msg_adapters.state import cdr_to_com_state
@@ -121,7 +127,10 @@ class GaitGeneratorNode(ChainNode):
         self.last_cycle_ns: int | None = None
         self.last_outputs: tuple = ()
         self.last_valid: ReferenceSample | None = None
-        self.region: tuple[float, float, float, float] | None = None
+        #: F_est's corners (4, 2) in the world, for the markers
+        self.region: np.ndarray | None = None
+        #: (decoded plan, the same plan with its yaws aligned with the feet's)
+        self._aligned: tuple | None = None
         self.failures = 0
         self.held = 0
         self.predicted_states = 0
@@ -213,7 +222,7 @@ class GaitGeneratorNode(ChainNode):
         while len(self.candidates) > 8:
             del self.candidates[min(self.candidates)]
         try:
-            self.gait.prepare(self.decoder.decode(msg, self.walk.offset_ns))
+            self.gait.prepare(self.aligned(self.decoder.decode(msg, self.walk.offset_ns)))
         except IsmpcError:
             pass  # the adapted timing of this cycle is what counts, and is checked then
         self.process()
@@ -243,10 +252,25 @@ class GaitGeneratorNode(ChainNode):
         self.inputs.offer("state", stamp, msg)
         self.process()
 
+    def aligned(self, plan):
+        """The plan with its yaws shifted by the multiple of 2 pi that matches the feet's.
+
+        The same object for a straight plan or one already aligned; the aligned plan is kept
+        for as long as the decoder gives the same plan (IS-MPC's per-plan caches).
+        """
+        if plan.yaws_in_world_rad is None:
+            return plan
+        cached = self._aligned
+        if cached is not None and cached[0] is plan:
+            return cached[1]
+        out = align_yaws(plan, 1, self.gait.foot_yaws.get(int(plan.sides[1]), 0.0))
+        self._aligned = (plan, out)
+        return out
+
     def on_region(self, msg: PolygonStamped) -> None:
         """F_est of the STA node, for the markers."""
         try:
-            self.region = polygon_to_region(msg)
+            self.region = polygon_corners(msg)
         except IsmpcError as exc:
             self.health.reject(self.health.now_s(), "feasibility_region", exc)
 
@@ -296,7 +320,7 @@ class GaitGeneratorNode(ChainNode):
         self.last_cycle_ns = stamp_ns
         self.health.watchdog.arm()
         try:
-            plan = self.decoder.decode(got["plan"], self.walk.offset_ns)
+            plan = self.aligned(self.decoder.decode(got["plan"], self.walk.offset_ns))
         except IsmpcError as exc:
             self.health.reject(t, "adapted_timing", exc)
             self.publish_hold(stamp_ns, None, f"unusable adapted_timing ({exc})")
@@ -316,16 +340,18 @@ class GaitGeneratorNode(ChainNode):
             )
             return
         feet_now = {side: self.gait.feet[side].copy() for side in (LEFT, RIGHT)}
+        yaws_now = self._sole_yaws()
         self.gait.advance_swing(t, plan, solution)
         velocity = solution.zmp_velocity_mps
         next_state = self.lip.step(state, velocity, cfg.sampling_time_s)
-        sample = self._sample(stamp_ns, state, next_state, velocity, feet_now)
+        sample = self._sample(stamp_ns, state, next_state, velocity, feet_now, yaws_now)
         chosen = solution.footsteps_in_world[: max(solution.num_footsteps_in_horizon, 1)]
         support = plan.positions_in_world[1]
         try:
             check_reference(cfg, JOINTS, sample.positions_now, sample.velocities_now, support)
             check_reference(cfg, JOINTS, sample.positions_next, sample.velocities_next, support)
             check_footsteps(cfg, chosen, support)
+            check_yaws(sample.sole_yaws_rad)
         except IsmpcError as exc:
             self.publish_hold(stamp_ns, plan, f"output refused ({exc})")
             return
@@ -363,7 +389,14 @@ class GaitGeneratorNode(ChainNode):
                 },
             )
 
-    def _sample(self, stamp_ns, state, next_state, velocity, feet_now) -> ReferenceSample:
+    def _sole_yaws(self) -> np.ndarray:
+        """The feet's yaws now, (l_sole, r_sole) [rad]."""
+        yaws = self.gait.foot_yaws
+        return np.array([yaws.get(LEFT, 0.0), yaws.get(RIGHT, 0.0)])
+
+    def _sample(
+        self, stamp_ns, state, next_state, velocity, feet_now, yaws_now
+    ) -> ReferenceSample:
         z = self.config.com_height_m
         feet_next = {side: self.gait.feet[side] for side in (LEFT, RIGHT)}
         swing_velocity = self.gait.swing.velocity
@@ -404,7 +437,13 @@ class GaitGeneratorNode(ChainNode):
             ]
         )
         return ReferenceSample(
-            self.walk.ros_ns(stamp_ns), self.config.sampling_time_s, now, v_now, nxt, v_next
+            self.walk.ros_ns(stamp_ns),
+            self.config.sampling_time_s,
+            now,
+            v_now,
+            nxt,
+            v_next,
+            sole_yaws_rad=np.vstack([yaws_now, self._sole_yaws()]),
         )
 
     def _with_preview(self, sample, t, next_state, solution, plan, support) -> ReferenceSample:
@@ -417,6 +456,7 @@ class GaitGeneratorNode(ChainNode):
             return sample
         z = self.config.com_height_m
         tables = []
+        yaws = [sample.sole_yaws_rad] if sample.sole_yaws_rad is not None else []
         for point in preview_points(
             self.config,
             t,
@@ -436,8 +476,12 @@ class GaitGeneratorNode(ChainNode):
             velocities = np.array(
                 [[st[0, 1], st[1, 1], 0.0], [u[0], u[1], 0.0], v[LEFT], v[RIGHT]]
             )
+            point_yaws = np.array(
+                [[point.feet_yaw_rad.get(LEFT, 0.0), point.feet_yaw_rad.get(RIGHT, 0.0)]]
+            )
             try:
                 check_reference(self.config, JOINTS, positions, velocities, support)
+                check_yaws(point_yaws)
             except IsmpcError as exc:
                 self.previews_dropped += 1
                 message = f"reference preview dropped ({exc})"
@@ -446,12 +490,16 @@ class GaitGeneratorNode(ChainNode):
                 self.health.publish(t, WARN, message, {"previews_dropped": self.previews_dropped})
                 return sample
             tables.append((positions, velocities))
-        return replace(sample, preview=tuple(tables))
+            yaws.append(point_yaws)
+        return replace(
+            sample, preview=tuple(tables), sole_yaws_rad=np.vstack(yaws) if yaws else None
+        )
 
     def _hold_sample(self, stamp_ns: int) -> ReferenceSample:
         """The last valid reference's t_{k+1} positions, at rest, stamped stamp_ns (walk)."""
         if self.last_valid is not None:
             positions = self.last_valid.positions_next.copy()
+            yaws = self.last_valid.sole_yaws(1).copy()
         else:  # before the first valid cycle: the standing posture
             z = self.config.com_height_m
             positions = np.array(
@@ -462,6 +510,7 @@ class GaitGeneratorNode(ChainNode):
                     self.gait.feet[RIGHT],
                 ]
             )
+            yaws = self._sole_yaws()
         rest = np.zeros_like(positions)
         return ReferenceSample(
             self.walk.ros_ns(stamp_ns),
@@ -470,6 +519,7 @@ class GaitGeneratorNode(ChainNode):
             rest,
             positions.copy(),
             rest.copy(),
+            sole_yaws_rad=np.vstack([yaws, yaws]),
         )
 
     def publish_hold(self, stamp_ns: int, plan, reason: str, fault: str = "held") -> None:
@@ -534,6 +584,17 @@ class GaitGeneratorNode(ChainNode):
                 cfg.com_height_m,
             )
         )
+
+
+def check_yaws(yaws: np.ndarray | None) -> None:
+    """Raise unless every sole yaw of a reference is finite.
+
+    Raises:
+        StateError: a yaw not finite (nothing non-finite leaves the node).
+
+    """
+    if yaws is not None and not np.isfinite(yaws).all():
+        raise StateError("sole_yaws_rad", yaws.tolist(), "not finite")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -6,6 +6,10 @@ generator), runs QP-STA, and publishes ``adapted_timing`` (the candidates unchan
 disabled with the ``sta_enabled`` parameter) and the estimated feasibility region F_est on
 ``feasibility_region`` (geometry_msgs/PolygonStamped in the (x_u, y_u) plane).
 
+A turning plan (footstep yaws in the poses' quaternions) is adapted as the core adapts it: F_est
+is computed in the support footstep's frame (doc/turning.md) and published as the rectangle it
+is in the world, rotated by that frame's yaw; the adapted timing keeps every footstep's yaw.
+
 It never stalls the chain: an unusable state is replaced by the gait generator's prediction
 (the reference of t_{k-1} holds the CoM at t_k), an STA that cannot run or whose result fails
 its checks passes the candidates through, and an unusable candidate timing republishes the last
@@ -262,8 +266,9 @@ class StaNode(ChainNode):
         self.publish_adapted(t, raw_plan)
         report = decision.report
         region = tuple(report.get(k, np.nan) for k in ("xu_min", "xu_max", "yu_min", "yu_max"))
-        if np.isfinite(region).all():
-            polygon = region_to_polygon(region, t)
+        frame_yaw = float(report.get("feasibility_frame_yaw_rad", 0.0))
+        if np.isfinite(region).all() and np.isfinite(frame_yaw):
+            polygon = region_to_polygon(region, t, frame_yaw_rad=frame_yaw)
             polygon.header.stamp = ns_to_time(self.walk.ros_ns(stamp_ns))
             self.pub_region.publish(polygon)
         if (stamp_ns // self.delta_ns) % 20 == 0 or status.infeasible:

@@ -8,7 +8,9 @@ as a traceback. Inputs are validated before any work starts, against documented 
 - push forces: finite, at most MAX_FORCE_N = 10 kN per axis; push start and duration: finite,
   >= 0 and within MAX_DURATION_S;
 - walking velocities: finite, of magnitude at most MAX_SPEED_MPS = 5 m/s (the nodes clamp a
-  velocity command to the robot's own limits; the command line only refuses nonsense);
+  velocity command to the robot's own limits; the command line only refuses nonsense); yaw
+  rates: finite, of magnitude at most MAX_YAW_RATE_RAD_S = 10 rad/s (each step turns by at most
+  the robot's max_step_yaw_rad);
 - bench ticks: MIN_TICKS (1000) to MAX_TICKS (100000); sweep workers: 1 to MAX_WORKERS (64);
   scan steps: 1 N to 1000 N (sweep.RESOLUTION_N to sweep.SEARCH_LIMIT_N);
 - the demo's real-time factor: 0 (lock-step) or 0.1 to 100.
@@ -48,6 +50,14 @@ ROBOT_HELP = f"a registered robot: {', '.join(known_robots())} (default hrp4)"
 MAX_FORCE_N = 10_000.0
 #: largest walking speed the command line accepts [m/s]
 MAX_SPEED_MPS = 5.0
+#: largest yaw rate the command line accepts [rad/s]
+MAX_YAW_RATE_RAD_S = 10.0
+#: the --yaw-rate help
+YAW_RATE_HELP = (
+    "yaw rate [rad/s] of the command, positive to the left; with --velocity a twist in the "
+    "robot's base frame (default 0: straight; |RAD_S| at most "
+    f"{MAX_YAW_RATE_RAD_S:g}, each step turning by at most the robot's max_step_yaw_rad)"
+)
 #: most receding-horizon ticks per bench row
 MAX_TICKS = 100_000
 #: most sweep processes
@@ -97,9 +107,10 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         nargs=2,
         metavar=("VX", "VY"),
-        help="walking velocity [m/s] (default: the robot's walk_velocity_mps), of "
-        f"magnitude at most {MAX_SPEED_MPS:g} m/s",
+        help="walking velocity [m/s] in the robot's base frame (default: the robot's "
+        f"walk_velocity_mps), of magnitude at most {MAX_SPEED_MPS:g} m/s",
     )
+    sim.add_argument("--yaw-rate", type=float, metavar="RAD_S", help=YAW_RATE_HELP)
     sim.add_argument(
         "--push",
         type=float,
@@ -198,6 +209,16 @@ def _parser() -> argparse.ArgumentParser:
         "push for hrp4, a frontal 12 N push at 2.7 s for nao)",
     )
     dm.add_argument("--no-push", action="store_true", help="walk without a push")
+    dm.add_argument(
+        "--velocity",
+        type=float,
+        nargs=2,
+        metavar=("VX", "VY"),
+        help="walking velocity [m/s] in the robot's base frame, published on cmd_vel before "
+        "the walk starts (default: the robot's walk_velocity_mps), of magnitude at most "
+        f"{MAX_SPEED_MPS:g} m/s",
+    )
+    dm.add_argument("--yaw-rate", type=float, metavar="RAD_S", help=YAW_RATE_HELP)
     dm.add_argument("--sta", choices=("on", "off"), default="on")
     dm.add_argument(
         "--duration",
@@ -428,6 +449,22 @@ def check_velocity(velocity: list[float] | None) -> tuple[float, float] | None:
     return vx, vy
 
 
+def check_yaw_rate(yaw_rate: float | None) -> float | None:
+    """A yaw rate [rad/s]: finite, of magnitude at most MAX_YAW_RATE_RAD_S (None: not given)."""
+    if yaw_rate is None:
+        return None
+    if not math.isfinite(yaw_rate):
+        raise ConfigError("yaw-rate", yaw_rate, "is not finite")
+    if abs(yaw_rate) > MAX_YAW_RATE_RAD_S:
+        raise ConfigError(
+            "yaw-rate",
+            yaw_rate,
+            f"exceeds {MAX_YAW_RATE_RAD_S:g} rad/s (each step turns by at most the robot's "
+            "max_step_yaw_rad; this is no turning rate)",
+        )
+    return float(yaw_rate)
+
+
 def check_push(values: list[float] | tuple[float, ...] | None) -> Push | None:
     """A push (FX, FY, T0, DUR): finite, |F| <= MAX_FORCE_N, T0 and DUR in [0, MAX_DURATION_S]."""
     if values is None:
@@ -556,6 +593,7 @@ def _controller(args: argparse.Namespace) -> str:
 def _simulate(args: argparse.Namespace) -> int:
     duration = check_duration("duration", args.duration)
     velocity = check_velocity(args.velocity)
+    yaw_rate = check_yaw_rate(args.yaw_rate)
     push = check_push(args.push)
     config: RobotConfig = with_footprint(
         load_robot(args.robot, parse_overrides(args.set)), check_footprint(args.footprint)
@@ -568,18 +606,24 @@ def _simulate(args: argparse.Namespace) -> int:
         "robot": args.robot,
         "duration_s": duration,
         "velocity_mps": list(velocity or config.walk_velocity_mps),
+        "yaw_rate_rad_s": yaw_rate or 0.0,
         "push": list(args.push) if args.push else None,
         "backend": backend or config.qp_backend,
     }
-    result = run_controller(
-        controller,
-        config,
-        duration,
-        velocity_mps=velocity,
-        push=push,
-        backend=backend,
-        settings=settings,
-    )
+    if yaw_rate:
+        result = _simulate_turning(
+            controller, config, duration, velocity, yaw_rate, push, backend, settings
+        )
+    else:
+        result = run_controller(
+            controller,
+            config,
+            duration,
+            velocity_mps=velocity,
+            push=push,
+            backend=backend,
+            settings=settings,
+        )
     document = result.as_json()
     (out / "run.json").write_text(json.dumps(document))
     from .plotting import plot_run
@@ -592,10 +636,58 @@ def _simulate(args: argparse.Namespace) -> int:
         else "walked without failure"
     )
     print(f"{args.robot} ({controller}): {len(ticks)} ticks, {status}")
+    turned = turning_summary(ticks)
+    if turned is not None:
+        print("  " + turned)
     for line in timing_summary(ticks):
         print("  " + line)
     print(f"wrote {out / 'run.json'} and {out / 'run.png'}")
     return 0
+
+
+def _simulate_turning(
+    controller: str,
+    config: RobotConfig,
+    duration: float,
+    velocity: tuple[float, float] | None,
+    yaw_rate: float,
+    push: Push | None,
+    backend: str | None,
+    settings: dict,
+):
+    """The closed loop of an IS-MPC controller on a twist command (core.simulation.simulate).
+
+    Raises:
+        ConfigError: the DCM baseline, which walks straight only.
+
+    """
+    from ..core.simulation import simulate
+    from ..research.controllers import timing_adapter_for
+
+    if controller == "dcm-sta":
+        raise ConfigError(
+            "yaw-rate",
+            yaw_rate,
+            "the DCM baseline (dcm-sta) walks straight: use ismpc or ismpc-sta",
+        )
+    return simulate(
+        config,
+        duration,
+        velocity_mps=velocity,
+        push=push,
+        timing_adapter=timing_adapter_for(controller, config),
+        backend=backend,
+        settings=settings,
+        yaw_rate_rad_s=yaw_rate,
+    )
+
+
+def turning_summary(ticks: list[dict]) -> str | None:
+    """How far the walk turned: the support footstep's yaw at the end [rad, deg] (None: none)."""
+    yaws = [tick["footstep_yaws"][1] for tick in ticks if "footstep_yaws" in tick]
+    if not yaws or not any(yaws):
+        return None
+    return f"turned by {yaws[-1]:.3f} rad ({math.degrees(yaws[-1]):.1f} deg, support footstep)"
 
 
 def timing_summary(ticks: list[dict]) -> list[str]:
@@ -688,6 +780,12 @@ def _demo(args: argparse.Namespace) -> int:
     )
     check_push(push)
     duration = check_duration("duration", args.duration)
+    velocity = check_velocity(args.velocity)
+    yaw_rate = check_yaw_rate(args.yaw_rate)
+    cmd_vel = None
+    if velocity is not None or yaw_rate is not None:
+        vx, vy = velocity or load_robot(args.robot).walk_velocity_mps
+        cmd_vel = (vx, vy, yaw_rate or 0.0)
     rtf = args.real_time_factor
     if not (rtf == 0.0 or MIN_REAL_TIME_FACTOR <= rtf <= MAX_REAL_TIME_FACTOR):
         raise ConfigError(
@@ -719,6 +817,7 @@ def _demo(args: argparse.Namespace) -> int:
             pendulum=pendulum,
             state_source="estimator" if args.state == "estimator" else "ground_truth",
             clock=args.clock,
+            cmd_vel=cmd_vel,
         )
     )
     print(format_summary(summary))

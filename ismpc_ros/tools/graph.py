@@ -8,8 +8,9 @@ Every node runs as its own process, started with the executable ``ros2 run ismpc
 would start (``lib/ismpc_ros/<node>`` of the installed package when the ament index knows it,
 otherwise the same entry point from the source tree). This process records every topic to
 ``DIR/demo.mcap`` in rosbag2's MCAP layout, publishes the push (ahead of time, on
-``external_wrench``) and, optionally, a footstep plan or a velocity command; when the plant has
-run its duration it stops the graph, reads the bag back, draws ``DIR/demo.png`` and summarizes.
+``external_wrench``) and, optionally, a footstep plan or a velocity command (a twist in the
+robot's base frame, given to the plan node before the walk starts); when the plant has run its
+duration it stops the graph, reads the bag back, draws ``DIR/demo.png`` and summarizes.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import random
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -71,7 +73,12 @@ class GraphRun:
     push: tuple[float, float, float, float] | None = None  # fx, fy, t0, duration
     sta: bool = True
     out_dir: Path = Path("out/demo")
-    cmd_vel: tuple[float, float] | None = None  # published on cmd_vel, about once a second
+    #: (vx, vy) [m/s] or (vx, vy, wz) [m/s, rad/s], a twist in the robot's base frame,
+    #: published on cmd_vel before the plant starts, then about once a second
+    cmd_vel: tuple[float, ...] | None = None
+    #: a command that follows the walk: called with each recorded message (topic, CDR bytes),
+    #: it returns the cmd_vel to publish from then on ((vx, vy) or (vx, vy, wz)) or None
+    command_policy: Callable[[str, bytes], tuple[float, ...] | None] | None = None
     footstep_plan: Any = None  # a nav_msgs/Path to publish on footstep_plan
     domain_id: int | None = None
     timeout_s: float = 600.0
@@ -544,12 +551,23 @@ def listening(node: Any, node_name: str, topics: tuple[str, ...]) -> bool:
     )
 
 
+def twist_of(command: tuple[float, ...]) -> Any:
+    """The geometry_msgs/Twist of a command (vx, vy) [m/s] or (vx, vy, wz) [m/s, rad/s]."""
+    from geometry_msgs.msg import Twist
+
+    msg = Twist()
+    msg.linear.x, msg.linear.y = float(command[0]), float(command[1])
+    if len(command) > 2:
+        msg.angular.z = float(command[2])
+    return msg
+
+
 def run_graph(run: GraphRun) -> dict[str, Any]:
     """Start the graph, record it, stop it; returns paths, counts and exit codes."""
     import rclpy
 
     from msg_adapters.stamps import serialized_stamp_ns
-    from msg_adapters.state import force_to_wrench, velocity_to_twist
+    from msg_adapters.state import force_to_wrench
 
     from ..nodes.common import LATCHED_QOS, make_executor
     from ..nodes.realtime import set_realtime_priority
@@ -578,10 +596,20 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
         plant_node = run.plant_node
         topics = {**GRAPH_TOPICS, **SIM_TOPICS} if run.plant == "mujoco" else None
         with BagWriter(bag_path, custom_data=custom) as writer:
-            recorder = Recorder(node, writer, topics)
+            command = [run.cmd_vel]  # the command published, changed by the run's policy
+            pub_vel = node.create_publisher(Twist, "/cmd_vel", 10)
+
+            def follow(topic: str, data: bytes, _log_time_ns: int) -> None:
+                wanted = run.command_policy(topic, bytes(data))
+                if wanted is not None and tuple(wanted) != command[0]:
+                    command[0] = tuple(wanted)
+                    pub_vel.publish(twist_of(command[0]))
+
+            recorder = Recorder(
+                node, writer, topics, on_message=None if run.command_policy is None else follow
+            )
             pub_wrench = node.create_publisher(WrenchStamped, "/external_wrench", LATCHED_QOS)
             pub_plan = node.create_publisher(PathMsg, "/footstep_plan", LATCHED_QOS)
-            pub_vel = node.create_publisher(Twist, "/cmd_vel", 10)
             push = run.push
 
             def publish_push(origin_s: float) -> None:
@@ -621,6 +649,17 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
             ):
                 executor.spin_once(timeout_sec=0.05)
             settle(executor)
+            if command[0] is not None:
+                # the walk follows the command from its start: the plan node has it before
+                # the plant's first state (reliable, delivered once both sides have matched)
+                while time.monotonic() < wait_until and not (
+                    pub_vel.get_subscription_count() >= 1
+                    and listening(node, "footstep_plan_node", ("/cmd_vel",))
+                ):
+                    executor.spin_once(timeout_sec=0.05)
+                settle(executor)
+                pub_vel.publish(twist_of(command[0]))
+                settle(executor)
             procs.update(start_nodes(run, domain_id, out / "logs", (plant_node,)))
             plant = procs[plant_node]
             last_discovery = 0.0
@@ -641,8 +680,8 @@ def run_graph(run: GraphRun) -> dict[str, Any]:
                         print(f"warning: the body at normal priority: {refused}", flush=True)
                 if time.monotonic() - last_discovery > 1.0:
                     recorder.discover()
-                    if run.cmd_vel is not None:
-                        pub_vel.publish(velocity_to_twist(run.cmd_vel))
+                    if command[0] is not None:
+                        pub_vel.publish(twist_of(command[0]))
                     last_discovery = time.monotonic()
                 if push is not None and "/ground_truth/com" in recorder.first:
                     # the wall clock: the push's times count from the body's t = 0, whose
@@ -723,7 +762,7 @@ def analyze_bag(bag_path: str | Path, eta: float, until_s: float | None = None) 
     controllers run on after a body that has done its duration stops sending).
     """
     from msg_adapters.outputs import polygon_to_region
-    from msg_adapters.plans import path_to_plan
+    from msg_adapters.plans import path_to_plan, quaternion_yaw
     from msg_adapters.references import msg_to_reference
 
     from .bag import BagReader
@@ -731,6 +770,7 @@ def analyze_bag(bag_path: str | Path, eta: float, until_s: float | None = None) 
     by_stamp: dict[int, dict[str, Any]] = {}
     diagnostics: dict[str, dict[str, str]] = {}
     chosen: dict[int, Any] = {}
+    chosen_yaws: dict[int, Any] = {}
     wrenches = []
     origin = walk_origin_ns(bag_path)
     origin_s = origin * 1e-9
@@ -764,11 +804,15 @@ def analyze_bag(bag_path: str | Path, eta: float, until_s: float | None = None) 
                 entry["zmp"] = sample.joint("zmp")[:2].tolist()
                 entry["l_sole"] = sample.joint("l_sole").tolist()
                 entry["r_sole"] = sample.joint("r_sole").tolist()
+                # (l_sole, r_sole) yaws at t_k [rad], modulo 2 pi (quaternions)
+                entry["sole_yaws"] = sample.sole_yaws(0).tolist()
             elif topic in ("/candidate_timing", "/adapted_timing"):
                 plan = path_to_plan(msg)
                 key = "candidate" if topic == "/candidate_timing" else "adapted"
                 entry[f"{key}_next_landing_s"] = plan.next_landing_time_s - origin_s
                 if key == "adapted":
+                    # theta_j of j = -1, 0 and the candidates [rad], unwrapped along the plan
+                    entry["footstep_yaws"] = plan.yaws_rad.tolist()
                     entry["support_footstep"] = plan.positions_in_world[1].tolist()
                     entry["support_side"] = int(plan.sides[1])
                     entry["previous_footstep"] = plan.positions_in_world[0].tolist()
@@ -781,6 +825,17 @@ def analyze_bag(bag_path: str | Path, eta: float, until_s: float | None = None) 
                 entry.update(dict(zip(("xu_min", "xu_max", "yu_min", "yu_max"), region)))
             elif topic == "/footsteps":
                 chosen[stamp] = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+                chosen_yaws[stamp] = [
+                    quaternion_yaw(
+                        (
+                            p.pose.orientation.x,
+                            p.pose.orientation.y,
+                            p.pose.orientation.z,
+                            p.pose.orientation.w,
+                        )
+                    )[0]
+                    for p in msg.poses
+                ]
     ticks = []
     for stamp in sorted(by_stamp):
         entry = by_stamp[stamp]
@@ -791,6 +846,7 @@ def analyze_bag(bag_path: str | Path, eta: float, until_s: float | None = None) 
         entry["y_u"] = com[1] + vel[1] / eta
         if stamp in chosen:
             entry["chosen_footsteps"] = chosen[stamp][2:]
+            entry["chosen_footstep_yaws"] = chosen_yaws[stamp][2:]
         ticks.append(entry)
     return {"ticks": ticks, "diagnostics": diagnostics, "wrenches": len(wrenches)}
 
