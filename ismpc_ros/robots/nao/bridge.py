@@ -130,8 +130,8 @@ class GaitReference:
     sole_yaws_rad: (n, 2) the yaw about the world z axis of l_sole (column 0) and r_sole
     (column 1) at each row [rad], unwrapped along the rows (consecutive rows differ by less
     than pi); None: both soles at yaw 0, a straight walk (every command as before yaws
-    existed). sole_yaw_rates_radps: (n, 2) their rates [rad/s]; None: the yaw goes linearly
-    from row to row (and is held past the last one).
+    existed). sole_yaw_rates_radps: (n, 2) their rates [rad/s] (gait_reference derives them
+    when not given); None: the yaw goes linearly from row to row (held past the last one).
     """
 
     t_ns: int
@@ -248,6 +248,28 @@ def _yaw_table(value: Any, rows: int, name: str) -> np.ndarray | None:
     return table
 
 
+def monotone_rates(values: np.ndarray, delta_s: float) -> np.ndarray | None:
+    """Rates for a Hermite cubic through rows one period apart that never overshoots them.
+
+    values: (n, m), one row per period. At an interior row the harmonic mean of the chords on
+    either side when they have the same sign, 0 when not (a turn of direction, or a foot
+    that has stopped: a landed sole's yaw stays put); at the first and the last row the
+    chord to its neighbour (Fritsch and Butland's monotone cubic). None for fewer than three
+    rows: the chord alone gives linear interpolation.
+    """
+    if values.shape[0] < 3:
+        return None
+    chords = np.diff(values, axis=0) / delta_s
+    before, after = chords[:-1], chords[1:]
+    same_sign = before * after > 0.0
+    product = np.where(same_sign, before * after, 0.0)
+    total = np.where(same_sign, before + after, 1.0)
+    rates = np.empty_like(values)
+    rates[0], rates[-1] = chords[0], chords[-1]
+    rates[1:-1] = 2.0 * product / total
+    return rates
+
+
 def gait_reference(
     t_ns: int,
     delta_ns: int,
@@ -268,7 +290,9 @@ def gait_reference(
     (a straight walk, the commands bit-identical to those of a reference without yaws). Any
     angles: each row is unwrapped onto the one before (rows of a walk differ by far less than
     pi), so yaws wrapped to (-pi, pi] and accumulated ones give the same reference.
-    sole_yaw_rates_radps: their rates [rad/s], same shape (None: linear between rows).
+    sole_yaw_rates_radps: their rates [rad/s], same shape; None: derived from the rows
+    (monotone_rates: smooth, no overshoot; linear for a reference of two rows). A yaw table
+    of zeros without rates is no yaw table: the reference of a straight walk.
 
     Raises:
         KinematicsError: a non-finite value, a yaw table of the wrong shape, or a period not
@@ -287,8 +311,12 @@ def gait_reference(
         )
     yaws = _yaw_table(sole_yaws_rad, len(pairs), "sole_yaws_rad")
     rates = _yaw_table(sole_yaw_rates_radps, len(pairs), "sole_yaw_rates_radps")
+    if yaws is not None and not yaws.any() and (rates is None or not rates.any()):
+        yaws = rates = None  # a straight walk's zeros: the reference without yaws
     if yaws is not None:
         yaws = np.unwrap(yaws, axis=0)
+        if rates is None:
+            rates = monotone_rates(yaws, delta_ns * 1e-9)
     return GaitReference(
         int(t_ns),
         int(delta_ns),
