@@ -63,7 +63,7 @@ def yaw_to_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
 
 
 def quaternion_yaw(quaternion: Sequence[float]) -> tuple[float | None, str]:
-    """(yaw [rad] in (-pi, pi], "") of a flat unit quaternion (x, y, z, w), or (None, why not).
+    """(yaw [rad] in [-pi, pi], "") of a flat unit quaternion (x, y, z, w), or (None, why not).
 
     Flat: a rotation about z only, i.e. the sole's z axis within MAX_TILT_RAD of the vertical
     (its tilt is 2 asin(sqrt(x^2 + y^2)) for a unit quaternion).
@@ -82,7 +82,8 @@ def quaternion_yaw(quaternion: Sequence[float]) -> tuple[float | None, str]:
             f"roll/pitch of {tilt:.6g} rad: a footstep is flat (rotation about z only, "
             f"tilt within {MAX_TILT_RAD:g} rad)"
         )
-    return 2.0 * math.atan2(z, w) if (z, w) != (0.0, 1.0) else 0.0, ""
+    # 2 atan2(z, w) is in (-2 pi, 2 pi]: q and -q are one rotation
+    return math.remainder(2.0 * math.atan2(z, w), _TWO_PI) if z != 0.0 else 0.0, ""
 
 
 def unwrap_yaw(yaw_rad: float, near_rad: float) -> float:

@@ -12,7 +12,7 @@ ReferenceSample.sole_yaws_rad, one row (l_sole, r_sole) per point. A reference w
 are all the identity (every straight walk, and every message before yaws existed) is written and
 read as before, its yaws 0. A sole rotation that is not a flat unit quaternion is refused
 (MessageError naming the point, the joint and the value); the com and zmp rotations are not used.
-Quaternions carry yaws modulo 2 pi: decoded yaws are in (-pi, pi].
+Quaternions carry yaws modulo 2 pi: decoded yaws are in [-pi, pi].
 """
 
 from __future__ import annotations
