@@ -335,6 +335,7 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             "right_yaw_ref",
             "left_yaw_body",
             "right_yaw_body",
+            "com_world",
         )
     }
     commands: dict[str, list] = {k: [] for k in ("t", "com_error", "joint_error")}
@@ -433,6 +434,7 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             ("right_yaw_ref", yaws_now[1]),
             ("left_yaw_body", _yaw(body.sole_pose(0)[1])),
             ("right_yaw_body", _yaw(body.sole_pose(1)[1])),
+            ("com_world", body.com()[0]),
         ):
             ticks[name].append(value)
         predicted = loop.state[:, 0].copy()
@@ -479,6 +481,8 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
     series = {name: np.asarray(values) for name, values in ticks.items()}
     series.update({f"command_{name}": np.asarray(v) for name, v in commands.items()})
     series.update({name: np.asarray(v) for name, v in checks.items() if v})
+    # per solved command: t [ns], the IK's left and right sole yaw errors [rad]
+    series["ik_sole_yaw_error"] = bridge.stats.sole_yaw_error_array()
     result: dict[str, Any] = {
         "fell": failure is not None,
         "failure": failure,
