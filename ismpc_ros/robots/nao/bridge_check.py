@@ -65,6 +65,9 @@ def fidelity(
 ) -> dict[str, Any]:
     """Largest sole and CoM errors of commanded angles against the references they sample.
 
+    With yawed soles (references with yaws), the anchored sole takes its target's yaw and the
+    other sole's yaw is compared too (``max_sole_yaw_error_deg``).
+
     With ``series`` the result also holds, per checked command, its time, errors, whether a
     velocity limit held it back and the leg joint angles (``series``), for plots.
     """
@@ -86,6 +89,7 @@ def fidelity(
     }
     previous = None
     max_speed_ratio = 0.0
+    max_yaw_error = 0.0  # the soles' yaw, when the references have yaws [rad]
     for stamp, angles, velocities in commands:
         i = int(np.searchsorted(starts, stamp, side="right")) - 1
         if i < 0:
@@ -97,15 +101,23 @@ def fidelity(
         com = com + np.array([0.0, 0.0, settings.com_height_offset_m])
         kinematics = model.forward(model.leg_vector(angles))
         worst_sole = worst_com = 0.0
-        for anchor, anchor_target, other, other_target in (
-            (kinematics.right_sole, right, kinematics.left_sole, left),
-            (kinematics.left_sole, left, kinematics.right_sole, right),
+        yaws = reference.sample_yaws(stamp) if reference.sole_yaws_rad is not None else None
+        rotations = (
+            (np.eye(3), np.eye(3))
+            if yaws is None
+            else tuple(pin.rpy.rpyToMatrix(0.0, 0.0, yaw) for yaw in yaws)
+        )
+        for anchor, anchor_target, anchor_rotation, other, other_target, other_rotation in (
+            (kinematics.right_sole, right, rotations[1], kinematics.left_sole, left, rotations[0]),
+            (kinematics.left_sole, left, rotations[0], kinematics.right_sole, right, rotations[1]),
         ):
-            world = pin.SE3(np.eye(3), anchor_target) * anchor.inverse()
-            worst_sole = max(
-                worst_sole, float(np.linalg.norm((world * other).translation - other_target))
-            )
+            world = pin.SE3(anchor_rotation, anchor_target) * anchor.inverse()
+            reached = world * other
+            worst_sole = max(worst_sole, float(np.linalg.norm(reached.translation - other_target)))
             worst_com = max(worst_com, float(np.linalg.norm(world.act(kinematics.com) - com)))
+            if yaws is not None:  # the other sole's yaw error, about the world z axis
+                turn = other_rotation.T @ reached.rotation
+                max_yaw_error = max(max_yaw_error, abs(float(np.arctan2(turn[1, 0], turn[0, 0]))))
         sole_errors.append(worst_sole)
         com_errors.append(worst_com)
         # a joint commanded at its velocity limit: the bridge held it back (reported)
@@ -142,6 +154,7 @@ def fidelity(
         "stamp_period_ms": sorted(set(np.round(periods_ms, 3).tolist())),
         "joint_names": list(commands[0][1]) if commands else [],
         "max_speed_over_limit": max_speed_ratio,
+        "max_sole_yaw_error_deg": float(np.degrees(max_yaw_error)),
     }
     if series:
         out["series"] = rows
@@ -260,7 +273,13 @@ def bridge_summary_lines(bridge: dict[str, Any], node_values: dict[str, Any]) ->
         f" mm, CoM {bridge['max_com_error_mm']:.3f} mm (without the "
         f"{bridge['velocity_limited']} commands held back by velocity limits: "
         f"{bridge['max_sole_error_mm_unlimited']:.3f} / "
-        f"{bridge['max_com_error_mm_unlimited']:.3f} mm); IK "
+        f"{bridge['max_com_error_mm_unlimited']:.3f} mm"
+        + (
+            f", sole yaw {bridge['max_sole_yaw_error_deg']:.4f} deg"
+            if bridge.get("max_sole_yaw_error_deg")
+            else ""
+        )
+        + "); IK "
         f"{node_values.get('ik_ms_median', '?')} ms median, "
         f"{node_values.get('ik_ms_p99', '?')} ms p99; "
         f"{node_values.get('unreachable', '?')} unreachable, "

@@ -54,6 +54,11 @@ _STAGNATION = 0.99
 #: Gauss-Newton steps at most of each bisection of the clamped best effort
 _CLAMP_ITERATIONS = 6
 
+#: HipYawPitch [rad] per rad of yaw difference of the feet (left minus right): its axes at 45
+#: deg turn the legs apart by about sqrt(2) rad of yaw per rad (0.73 measured by the IK about
+#: the bent-knee posture, up to 0.7 rad of difference)
+_HIP_YAW_PITCH_PER_YAW = -0.73
+
 #: nominal bent-knee leg posture (hip pitch, knee, ankle pitch) used for cold starts [rad]
 _SEED_BEND = (-0.5, 1.0, -0.5)
 
@@ -228,7 +233,11 @@ class NaoLegIk:
         self._before_last = None
 
     def seed(self, com: np.ndarray, left: pin.SE3, right: pin.SE3) -> np.ndarray:
-        """Cold-start unknowns: bent knees, torso yaw between the feet, CoM over its target."""
+        """Cold-start unknowns: bent knees, torso yaw between the feet, CoM over its target.
+
+        HipYawPitch starts where the feet's yaw difference puts it to first order (without,
+        a cold solve of feet toed in by 0.9 rad stalled short of them).
+        """
         yaw = math.atan2(
             left.rotation[1, 0] + right.rotation[1, 0], left.rotation[0, 0] + right.rotation[0, 0]
         )
@@ -240,6 +249,9 @@ class NaoLegIk:
         x[2] = 0.5 * (left.translation[2] + right.translation[2]) - self._seed_sole_z
         x[3] = yaw
         x[_LEG] = self._seed_leg
+        difference = math.remainder(_yaw_of(left.rotation) - _yaw_of(right.rotation), math.tau)
+        if difference != 0.0:  # the feet's yaw difference goes through the shared joint
+            x[4] = min(max(_HIP_YAW_PITCH_PER_YAW * difference, self._lower[0]), self._upper[0])
         return x
 
     def solve(
