@@ -8,6 +8,7 @@ offline MuJoCo body's soles against the plan's yaws at the end of a turn in plac
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -22,6 +23,7 @@ from ismpc_ros.robots.nao.bridge import (
     gait_reference,
     monotone_rates,
 )
+from ismpc_ros.robots.nao.bridge_check import fidelity
 from ismpc_ros.robots.nao.ik import NaoLegIk
 from ismpc_ros.robots.nao.joints import LEG_JOINT_NAMES
 from ismpc_ros.sim.body_loop import BodyWalkSettings, reference_yaws, run_body_walk
@@ -258,3 +260,37 @@ def test_the_body_turns_in_place_without_a_fall_its_feet_where_the_plan_put_them
     assert len(rows) >= 7
     assert max(max(r["ik_left"], r["ik_right"]) for r in rows) < YAW_BOUND_RAD
     assert result["com_error_mm"]["max"] < 10.0
+
+
+def test_a_cold_solve_reaches_feet_toed_in_or_out_through_hip_yaw_pitch():
+    ik = NaoLegIk()
+    for difference in np.linspace(-1.3, 1.6, 30):
+        ik.reset()  # a cold start each time: the seed's HipYawPitch
+        result = ik.solve(
+            (0.0, 0.0, 0.265), (0.0, 0.05, 0.0, difference / 2), (0.0, -0.05, 0.0, -difference / 2)
+        )
+        assert result.reachable, (difference, result.reason)
+        assert abs(result.sole_yaws_rad[0] - difference / 2) < YAW_BOUND_RAD
+        assert abs(result.sole_yaws_rad[1] + difference / 2) < YAW_BOUND_RAD
+        # one shared joint: toe-out takes it negative, toe-in positive, the torso midway
+        hip_yaw_pitch = result.joint_angles["LHipYawPitch"]
+        assert hip_yaw_pitch * difference <= 1e-12
+        assert abs(hip_yaw_pitch) >= 0.4 * abs(difference)
+        assert abs(result.base_yaw_rad) < 1e-6
+
+
+def test_the_bridge_check_reads_the_soles_yaws():
+    references = turning_references(0.5, 2.0)
+    bridge, commands = commands_of(references)
+    checked = fidelity(
+        {r.t_ns: r for r in references}, [(c.t_ns, c.positions, c.velocities) for c in commands]
+    )
+    assert checked["checked"] == len(commands)
+    assert checked["max_sole_error_mm"] < 0.02
+    assert 0.0 < checked["max_sole_yaw_error_deg"] < math.degrees(YAW_BOUND_RAD)
+    # the same commands against references without the yaws: the check sees the turn
+    unturned = [replace(r, sole_yaws_rad=None, sole_yaw_rates_radps=None) for r in references]
+    blind = fidelity(
+        {r.t_ns: r for r in unturned}, [(c.t_ns, c.positions, c.velocities) for c in commands]
+    )
+    assert blind["max_sole_error_mm"] > 10.0
