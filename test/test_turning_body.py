@@ -21,12 +21,14 @@ from ismpc_ros.robots import load_robot
 from ismpc_ros.robots.nao.bridge import (
     NaoBridge,
     gait_reference,
+    gait_reference_of,
     monotone_rates,
 )
 from ismpc_ros.robots.nao.bridge_check import fidelity
 from ismpc_ros.robots.nao.ik import NaoLegIk
 from ismpc_ros.robots.nao.joints import LEG_JOINT_NAMES
 from ismpc_ros.sim.body_loop import BodyWalkSettings, reference_yaws, run_body_walk
+from msg_adapters.references import ReferenceSample, cdr_to_reference, reference_to_cdr
 
 DELTA_NS = 50_000_000
 #: the IK's convergence tolerance on the sole orientations (IkSettings.tolerance_rad): the
@@ -294,3 +296,30 @@ def test_the_bridge_check_reads_the_soles_yaws():
         {r.t_ns: r for r in unturned}, [(c.t_ns, c.positions, c.velocities) for c in commands]
     )
     assert blind["max_sole_error_mm"] > 10.0
+
+
+def test_the_bridge_node_takes_the_soles_yaws_from_the_reference_message():
+    item = turning_tables(0.5, 1.5)[-1]  # a turning cycle: one sole swings and turns
+    _, delta_ns, now, velocity_now, nxt, velocity_next = item["args"]
+    yaws = np.array(item["yaws"]["sole_yaws_rad"])
+    assert np.abs(yaws).max() > 0.1
+    sample = ReferenceSample(
+        int(item["args"][0]), delta_ns * 1e-9, now, velocity_now, nxt, velocity_next
+    )
+    sample = replace(sample, sole_yaws_rad=yaws)
+    # what nao_bridge_node does with a reference message (its CDR, decoded)
+    reference = gait_reference_of(cdr_to_reference(reference_to_cdr(sample)))
+    np.testing.assert_allclose(reference.sole_yaws_rad, yaws, atol=1e-12)
+    bridge = NaoBridge()
+    bridge.add_reference(reference, wall_time_s=0.0)
+    command = bridge.due_commands(reference.end_ns - 1, wall_time_s=0.0)[-1]
+    assert command.target_yaws == pytest.approx(reference.sample_yaws(command.t_ns), abs=1e-15)
+    assert all(
+        abs(wrapped(reached - target)) < YAW_BOUND_RAD
+        for reached, target in zip(command.ik.sole_yaws_rad, command.target_yaws)
+    )
+    # a straight walk's message: zeros, the bridge's reference without yaws
+    straight = gait_reference_of(
+        cdr_to_reference(reference_to_cdr(replace(sample, sole_yaws_rad=None)))
+    )
+    assert straight.sole_yaws_rad is None

@@ -1,7 +1,9 @@
 """nao_bridge_node: the gait generator's CoM and sole references to NAO joint commands.
 
 Subscribes ``reference`` (trajectory_msgs/MultiDOFJointTrajectory of the gait generator: CoM,
-ZMP and soles at t_k and t_{k+1}); on the command grid t = n / ``command_rate_hz`` (default 83
+ZMP and soles at t_k and t_{k+1}, the soles' rotations their yaws, ReferenceSample.sole_yaws_rad,
+which gait_reference_of hands to the bridge: a turning walk's soles are commanded yawed, a
+straight walk's exactly as before); on the command grid t = n / ``command_rate_hz`` (default 83
 Hz, LoLA's 12 ms cycle) it interpolates the references, solves the leg IK with Pinocchio
 (``urdf_path``: the package's own NAO model by default, or the robot's description), enforces
 the joint position and velocity limits, and publishes ``joint_commands`` (sensor_msgs/JointState
