@@ -157,4 +157,5 @@ def test_the_demo_gives_the_twist_to_the_graph(tmp_path, monkeypatch):
     )
     assert ticks[-1]["footstep_yaws"][1] >= 0.4 - 1e-9
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary
+    assert summary["cmd_vel"] == [0.0, 0.0, 0.4]
+    assert summary["recovered"] and summary["cycles_recorded"] == 60

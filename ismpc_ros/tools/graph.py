@@ -899,6 +899,8 @@ def demo(run: GraphRun) -> dict[str, Any]:
         "robot": run.robot,
         "sta": run.sta,
         "push": list(run.push) if run.push else None,
+        # the twist given on cmd_vel (vx, vy, wz) [m/s, rad/s], base frame; None: the default
+        "cmd_vel": list(run.cmd_vel) if run.cmd_vel else None,
         "cycles_recorded": len(ticks),
         "cycles_expected": expected,
         "recovered": fell == "no" and qp_failures == 0 and len(ticks) >= expected,
@@ -914,7 +916,12 @@ def demo(run: GraphRun) -> dict[str, Any]:
     }
     document = {
         "parameters": config.as_dict(),
-        "settings": {"robot": run.robot, "push": summary["push"], "sta": run.sta},
+        "settings": {
+            "robot": run.robot,
+            "push": summary["push"],
+            "sta": run.sta,
+            "cmd_vel": summary["cmd_vel"],
+        },
         "fell": not summary["recovered"],
         "failure": None
         if summary["recovered"]
