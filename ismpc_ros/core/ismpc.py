@@ -370,9 +370,10 @@ class IsMpc:
         """Build the coupled QP of a turning plan at t_s for the LIP state (2, 3).
 
         Returns the problem and F. Its arrays are buffers of this object, overwritten by the
-        next call.
+        next call. The hot path of a turning walk: a dozen numpy calls, each writing a whole
+        block of the problem through a view prepared once (_CoupledStructure); what depends on
+        the plan only (each footstep's cos and sin, the kinematic rows) is in _TurningData.
         """
-        c = self._c
         horizon_end = t_s + self.horizon_s
         cache = self._plan_cache(plan)
         f_in = max(bisect_left(cache.landings, horizon_end - 1e-12) - 1, 0)
@@ -383,90 +384,96 @@ class IsMpc:
         if structure is None:
             structure = self._coupled = _CoupledStructure(self)
         turning = cache.turning(self)
-        cap = self._capacity
 
+        # sigma_j at the samples, as build computes them
         block = cache.sigma_block
         np.subtract(self._samples_column, cache.starts - t_s, out=block)
         np.multiply(block, cache.inv_width, out=block)
         np.minimum(block, 1.0, out=block)
         np.maximum(block, 0.0, out=block)
-        sigma = self._sigma
-        weights = sigma[:, 1:-1] - sigma[:, 2:]  # footstep j's share of the region center
 
-        # orientation M_k = (1 - sigma) R_{j-1} + sigma R_j of the region at each sample
-        orient = turning.unit_first + block @ turning.unit_increments
-        mc, ms = orient[:, 0], orient[:, 1]
-        scale2 = mc * mc + ms * ms
-
+        # one product gives, per sample, M^T = [[mc, ms], [-ms, mc]] (M = (1 - sigma) R_{j-1}
+        # + sigma R_j: sigma-weighted sums of the footsteps' cos and sin), the region center
+        # relative to the ZMP but for the footstep variables' share, and that share's
+        # weights negated, W'_j = sigma_{j+1} - sigma_j (footstep variable j is footstep j + 1)
         ox, oy = float(state[0, 2]), float(state[1, 2])
         (px0, py0), _ = cache.realized
-        cx = (px0 - ox) + cache.increment_0[0, 0] * sigma[:, 0]
-        cy = (py0 - oy) + cache.increment_0[1, 0] * sigma[:, 0]
+        first = turning.first
+        first[4] = px0 - ox
+        first[5] = py0 - oy
+        rows = structure.rows
+        np.matmul(block, turning.ramps, out=rows)
+        rows += first
 
-        a, tril = structure.a, structure.tril
-        r1, r2 = 2, 2 + c
-        k0, k1 = 2 * c, 2 * c + cap
-        # rows [M^T]: [mc L, ms L, -mc W, -ms W] and [-ms L, mc L, ms W, -mc W]; each product
-        # once, the other block a copy or its negative (cheaper than a product)
-        r3 = r2 + c
-        np.multiply(mc[:, None], tril, out=a[r1:r2, :c])
-        np.multiply(ms[:, None], tril, out=a[r1:r2, c:k0])
-        a[r2:r3, c:k0] = a[r1:r2, :c]
-        np.negative(a[r1:r2, c:k0], out=a[r2:r3, :c])
-        np.multiply(ms[:, None], weights, out=a[r2:r3, k0:k1])
-        np.multiply(mc[:, None], weights, out=a[r1:r2, k0:k1])
-        np.negative(a[r1:r2, k0:k1], out=a[r1:r2, k0:k1])
-        a[r2:r3, k1:] = a[r1:r2, k0:k1]
-        np.negative(a[r2:r3, k0:k1], out=a[r1:r2, k1:])
-
-        lower, upper = structure.lower, structure.upper
-        hzx, hzy = self._half_zmp[0, 0], self._half_zmp[1, 0]
-        center1 = mc * cx + ms * cy
-        center2 = mc * cy - ms * cx
-        np.subtract(center1, scale2 * hzx, out=lower[r1:r2])
-        np.add(center1, scale2 * hzx, out=upper[r1:r2])
-        np.subtract(center2, scale2 * hzy, out=lower[r2 : r2 + c])
-        np.add(center2, scale2 * hzy, out=upper[r2 : r2 + c])
+        # ZMP rows: M^T (z_k - o - c_k), z_k - o = L Xdot, c_k's footstep share -W' X_f. The
+        # velocity blocks are [[mc L, ms L], [-ms L, mc L]]: two products, a copy and a
+        # negation (cheaper than one broadcast product over the four); the footstep blocks,
+        # small, in one product through their 4-D view (row axis, sample, column axis, column)
+        tril = structure.tril
+        np.multiply(structure.cos_column, tril, out=structure.velocity_11)
+        np.multiply(structure.sin_column, tril, out=structure.velocity_12)
+        np.copyto(structure.velocity_22, structure.velocity_11)
+        np.negative(structure.velocity_12, out=structure.velocity_21)
+        np.multiply(
+            structure.rotation_t[:, :, :, None],
+            structure.minus_weights[None, :, None, :],
+            out=structure.zmp_footstep_block,
+        )
+        # bounds M^T c_k -+ s^2 d_z / 2 (M^T M = s^2 I)
+        center, half, scale2 = structure.center, structure.half, structure.scale2
+        np.einsum("krj,kj->rk", structure.rotation, structure.center_rows, out=center)
+        np.hypot(structure.cos_row, structure.sin_row, out=scale2)
+        np.square(scale2, out=scale2)
+        np.multiply(structure.half_zmp, scale2, out=half)
+        bounds = structure.bounds
+        np.subtract(center, half, out=structure.zmp_lower)
+        np.add(center, half, out=structure.zmp_upper)
 
         tail_x, tail_y = cache.tail(t_s, horizon_end)
         decay = self._decay_horizon
         inv_eta = 1.0 / self.eta
-        lower[0] = upper[0] = (
+        bounds[0, 0] = bounds[1, 0] = (
             float(state[0, 0]) + float(state[0, 1]) * inv_eta - ox - (tail_x - ox * decay)
         )
-        lower[1] = upper[1] = (
+        bounds[0, 1] = bounds[1, 1] = (
             float(state[1, 0]) + float(state[1, 1]) * inv_eta - oy - (tail_y - oy * decay)
         )
-        kin = r2 + c
-        lower[kin:] = turning.kin_lower
-        upper[kin:] = turning.kin_upper
-        if f_in < cap:  # footsteps beyond the horizon are free
-            for first in (kin + f_in, kin + cap + f_in):
-                lower[first : first - f_in + cap] = -INFINITE_BOUND
-                upper[first : first - f_in + cap] = INFINITE_BOUND
+        bounds[:, structure.kin_rows] = turning.kinematic_bounds(f_in)
         return (
-            CoupledProblem(turning.f, a, lower, upper, (ox, oy), cache.realized[1]),
+            CoupledProblem(
+                turning.f, structure.a, bounds[0], bounds[1], (ox, oy), cache.realized[1]
+            ),
             min(f_in, cache.num_steps),
         )
 
     def solve_coupled(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
         """One IS-MPC iteration as one QP over both axes (what solve runs for a turning plan).
 
-        Any plan may be given: for a straight one it is the per-axis QPs stacked.
+        Any plan may be given: for a straight one it is the per-axis QPs stacked. The solver
+        starts from the previous tick's active rows moved with the horizon (_CoupledStructure.
+        guess): the same solution, to the solver's tolerance, in fewer iterations.
         """
         started = time.perf_counter()
         problem, f_in = self.build_coupled(t_s, plan, state)
+        structure = self._coupled
+        cache = self._cache
+        guess = structure.guess(t_s, cache.landings, f_in)
         built = time.perf_counter()
-        result = self._coupled.backend.solve(problem.f, problem.a, problem.lower, problem.upper)
+        result = structure.backend.solve(
+            problem.f, problem.a, problem.lower, problem.upper, working_set=guess
+        )
         solved = time.perf_counter()
         solutions = None
         if result.found:
+            structure.remember(t_s, cache.landings)
             c, cap = self._c, self._capacity
             x = result.x
             solutions = (
                 np.concatenate([x[:c], x[2 * c : 2 * c + cap]]),
                 np.concatenate([x[c : 2 * c], x[2 * c + cap :]]),
             )
+        else:
+            structure.forget()
         return MpcSolution(
             result.found,
             "optimal" if result.found else f"xy: {result.status}",
@@ -486,8 +493,9 @@ def common_yaw(plan: FootstepPlan) -> float | None:
     yaws = plan.yaws_in_world_rad
     if yaws is None:
         return 0.0
-    first = float(yaws[0])
-    return first if bool(np.all(yaws == first)) else None
+    values = yaws.tolist()  # a dozen floats: cheaper compared in Python than with numpy
+    first = values[0]
+    return first if all(value == first for value in values) else None
 
 
 class CoupledProblem(NamedTuple):
@@ -508,7 +516,14 @@ class CoupledProblem(NamedTuple):
 
 
 class _CoupledStructure:
-    """The coupled QP's matrix, bounds and backend for IS-MPC's capacity (built once)."""
+    """The coupled QP's matrix, bounds, views of their blocks and backend (built once).
+
+    Rows: 2 stability equalities, the ZMP rows along the region's first axis (C) and second
+    axis (C), the kinematic rows (2 cap). Columns: ZMP velocities x, y (C each), footsteps x, y
+    (cap each). The ZMP rows' blocks are written each tick through 4-D views (row axis, sample,
+    column axis, column) so that one product fills both axes; the stability rows never change
+    and the kinematic rows change with the plan only.
+    """
 
     def __init__(self, mpc: IsMpc) -> None:
         c, cap = mpc._c, mpc._capacity
@@ -518,16 +533,111 @@ class _CoupledStructure:
         a[0, :c] = mpc.stability_row
         a[1, c : 2 * c] = mpc.stability_row
         self.a = a
+        zmp, first, second = slice(2, 2 + 2 * c), slice(2, 2 + c), slice(2 + c, 2 + 2 * c)
+        self.velocity_11, self.velocity_12 = a[first, :c], a[first, c : 2 * c]
+        self.velocity_21, self.velocity_22 = a[second, :c], a[second, c : 2 * c]
+        self.zmp_footstep_block = _view(a[zmp, 2 * c :], (2, c, 2, cap))
         self.tril = mpc._delta * np.tril(np.ones((c, c)))
-        self.lower = np.zeros(m)
-        self.upper = np.zeros(m)
+        #: lower (row 0) and upper (row 1) bounds of every row
+        self.bounds = np.zeros((2, m))
+        zmp_bounds = _view(self.bounds[:, zmp], (2, 2, c))
+        self.zmp_lower, self.zmp_upper = zmp_bounds[0], zmp_bounds[1]
+        self.kin_rows = slice(2 + 2 * c, m)
+        #: per sample: M^T's two rows (mc, ms, -ms, mc), the region center (x, y) but for the
+        #: footstep variables' share, relative to the ZMP, and that share's weights negated
+        self.rows = np.zeros((c, 6 + cap))
+        self.rotation = _view(self.rows[:, :4], (c, 2, 2))
+        self.rotation_t = self.rotation.transpose(1, 0, 2)
+        self.cos_row, self.sin_row = self.rows[:, 0], self.rows[:, 1]
+        self.cos_column, self.sin_column = self.rows[:, 0:1], self.rows[:, 1:2]
+        self.center_rows = self.rows[:, 4:6]
+        self.minus_weights = self.rows[:, 6:]
+        self.center = np.zeros((2, c))
+        self.half = np.zeros((2, c))
+        self.scale2 = np.zeros(c)
+        self.half_zmp = mpc._half_zmp.copy()  # (2, 1)
         hessian = 2.0 * np.concatenate(
             [np.ones(2 * c), np.full(2 * cap, mpc.config.footstep_weight)]
         )
         self.backend = make_backend(mpc.backend_name, hessian, m, num_equalities=2)
-        self.kin_rows = slice(2 + 2 * c, m)
         #: the turning data whose kinematic block A holds
         self.kinematics_of: _TurningData | None = None
+        # the kinematic block's entries (the rest of it is zero for every plan): per footstep
+        # variable j, the rows (j, cap + j) of footstep j + 1 read in footstep j's frame
+        rows, cols = [], []
+        kin, col = 2 + 2 * c, 2 * c
+        for j in range(cap):
+            for r, q in ((kin + j, col + j), (kin + j, col + cap + j)):
+                rows.append(r)
+                cols.append(q)
+            for r, q in ((kin + cap + j, col + j), (kin + cap + j, col + cap + j)):
+                rows.append(r)
+                cols.append(q)
+            if j:
+                for r, q in (
+                    (kin + j, col + j - 1),
+                    (kin + j, col + cap + j - 1),
+                    (kin + cap + j, col + j - 1),
+                    (kin + cap + j, col + cap + j - 1),
+                ):
+                    rows.append(r)
+                    cols.append(q)
+        self.kin_entries = np.ravel_multi_index((np.array(rows), np.array(cols)), a.shape)
+        self._flat = a.reshape(-1)
+        # the working set of the last solution, for the next tick's guess
+        self._c, self._cap, self._delta = c, cap, mpc._delta
+        self._previous: tuple[float, list[float], np.ndarray] | None = None
+        self._guess = np.zeros(m, dtype=np.int32)
+
+    def set_kinematics(self, values: np.ndarray) -> None:
+        """Write the kinematic block's entries (in the order of kin_entries)."""
+        self._flat[self.kin_entries] = values
+
+    def remember(self, t_s: float, landings: list[float]) -> None:
+        """Keep the rows active at the solution just found (tick t_s, the plan's landings)."""
+        self._previous = (t_s, landings, self.backend.working_set())
+
+    def forget(self) -> None:
+        """No guess for the next tick (the last solve failed)."""
+        self._previous = None
+
+    def guess(self, t_s: float, landings: list[float], f_in: int) -> np.ndarray | None:
+        """The previous solution's active rows moved to the tick t_s, or None.
+
+        The horizon has slid by s samples: ZMP row k now is the previous row k + s (the last s
+        rows take the previous last one's state, as the terminal sample's row is usually
+        active); footstep variable j is the previous j + landed (the footsteps landed since,
+        counted from the landing times), the new last ones inactive, and so are the rows of
+        footsteps beyond the horizon. Only the solver's starting point depends on it.
+        """
+        previous = self._previous
+        if previous is None:
+            return None
+        t_prev, landings_prev, codes = previous
+        if codes is None:
+            return None
+        c, cap = self._c, self._cap
+        shift = round((t_s - t_prev) / self._delta)
+        if not 0 <= shift < c:
+            return None
+        landed = bisect_left(landings_prev, landings[0] - 0.5 * self._delta)
+        guess = self._guess
+        zmp, zmp_prev = guess[2 : 2 + 2 * c].reshape(2, c), codes[2 : 2 + 2 * c].reshape(2, c)
+        zmp[:, : c - shift] = zmp_prev[:, shift:]
+        zmp[:, c - shift :] = zmp_prev[:, c - 1 :]
+        kin, kin_prev = guess[2 + 2 * c :].reshape(2, cap), codes[2 + 2 * c :].reshape(2, cap)
+        keep = max(min(cap - landed, f_in), 0)
+        kin[:, :keep] = kin_prev[:, landed : landed + keep]
+        kin[:, keep:] = 0
+        return guess
+
+
+def _view(array: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """array reshaped without a copy (writing to the result writes to array)."""
+    view = array.reshape(shape)
+    if not np.shares_memory(view, array):  # pragma: no cover - the layouts above allow it
+        raise AssertionError("reshape copied")
+    return view
 
 
 class _TurningData:
@@ -537,41 +647,67 @@ class _TurningData:
         c, cap = mpc._c, mpc._capacity
         cfg = mpc.config
         yaws = plan.yaws_rad.tolist()
-        units = [(math.cos(y), math.sin(y)) for y in yaws]
+        cos = [math.cos(y) for y in yaws]
+        sin = [math.sin(y) for y in yaws]
         k = cache.sigma_block.shape[1]  # ramps 0..k-1, from footstep row i to row i + 1
-        self.unit_first = np.array(units[0])
-        self.unit_increments = np.array(
-            [(b[0] - a[0], b[1] - a[1]) for a, b in zip(units[:k], units[1 : k + 1])]
-        ).reshape(k, 2)
+        # the rows of _CoupledStructure.rows at a sample: first + sum_i sigma_i ramps_i (see
+        # build_coupled); the center columns: sigma_0 (x^0 - x^{-1}), the rest set per tick;
+        # the weights' columns: W'_j = sigma_{j+2} - sigma_{j+1} (ramps beyond k are 0)
+        ramps = []
+        for i in range(k):
+            dc, ds = cos[i + 1] - cos[i], sin[i + 1] - sin[i]
+            weights = [0.0] * cap
+            if 0 <= i - 2 < cap:
+                weights[i - 2] = 1.0
+            if 0 <= i - 1 < cap:
+                weights[i - 1] = -1.0
+            ramps.append([dc, ds, -ds, dc, 0.0, 0.0, *weights])
+        ramps[0][4:6] = cache.increments[0]
+        self.ramps = np.array(ramps).reshape(k, 6 + cap)
+        self.first = np.array([cos[0], sin[0], -sin[0], cos[0], 0.0, 0.0] + [0.0] * cap)
         # kinematic rows: footstep j (variable j - 1) in the frame of footstep j - 1 (row j)
-        rows = [min(j, len(yaws) - 1) for j in range(1, cap + 1)]
-        cos_prev = np.array([units[r][0] for r in rows])
-        sin_prev = np.array([units[r][1] for r in rows])
-        difference = np.eye(cap) - np.eye(cap, k=-1)
-        a = mpc._coupled.a
-        kin = mpc._coupled.kin_rows
-        block = np.block(
-            [
-                [cos_prev[:, None] * difference, sin_prev[:, None] * difference],
-                [-sin_prev[:, None] * difference, cos_prev[:, None] * difference],
-            ]
-        )
-        a[kin, 2 * c :] = block  # the same for every turning plan's capacity: refreshed here
+        prev = [min(j, len(yaws) - 1) for j in range(1, cap + 1)]
+        values = []
+        for j, r in enumerate(prev):
+            cp, sp = cos[r], sin[r]
+            values += [cp, sp, -sp, cp]
+            if j:
+                values += [-cp, -sp, sp, -cp]
+        self.kin_values = np.array(values)
+        mpc._coupled.set_kinematics(self.kin_values)  # refreshed when another plan's are in A
         hkx, hky = mpc._half_kin[0, 0], mpc._half_kin[1, 0]
         ell = cfg.foot_separation_m
         num_ramps = len(cache.landings)
         take = min(num_ramps - 1, cap)
         nominal_y = [s * ell for s in plan.sides[2 : 2 + take].tolist()] + [0.0] * (cap - take)
-        self.kin_lower = np.array([-hkx] * cap + [v - hky for v in nominal_y])
-        self.kin_upper = np.array([hkx] * cap + [v + hky for v in nominal_y])
+        lower = [-hkx] * cap + [v - hky for v in nominal_y]
+        upper = [hkx] * cap + [v + hky for v in nominal_y]
         standing = num_ramps - 2
         if cache.num_steps < num_ramps - 1 and standing < cap:
             dx, dy = cache.increments[standing + 1]
-            cp, sp = cos_prev[standing], sin_prev[standing]
-            self.kin_lower[standing] = self.kin_upper[standing] = cp * dx + sp * dy
-            self.kin_lower[cap + standing] = self.kin_upper[cap + standing] = cp * dy - sp * dx
+            cp, sp = cos[prev[standing]], sin[prev[standing]]
+            lower[standing] = upper[standing] = cp * dx + sp * dy
+            lower[cap + standing] = upper[cap + standing] = cp * dy - sp * dx
+        self._kin_bounds = (lower, upper)
+        self._kin_by_f_in: dict[int, np.ndarray] = {}
+        self._cap = cap
         self.f = np.concatenate([np.zeros(2 * c), cache.f[0][c:], cache.f[1][c:]])
-        self.block = block
+
+    def kinematic_bounds(self, f_in: int) -> np.ndarray:
+        """Lower (row 0) and upper (row 1) bounds of the kinematic rows with F = f_in.
+
+        Footsteps beyond the horizon are free. Memoized per F.
+        """
+        bounds = self._kin_by_f_in.get(f_in)
+        if bounds is None:
+            cap = self._cap
+            lower, upper = (list(b) for b in self._kin_bounds)
+            for first in range(f_in, cap):
+                for row in (first, cap + first):
+                    lower[row] = -INFINITE_BOUND
+                    upper[row] = INFINITE_BOUND
+            bounds = self._kin_by_f_in[f_in] = np.array([lower, upper])
+        return bounds
 
 
 class _PlanCache:
@@ -643,7 +779,7 @@ class _PlanCache:
             self._turning = _TurningData(self.plan, self, mpc)
             structure.kinematics_of = self._turning
         elif structure.kinematics_of is not self._turning:  # another plan's are in A
-            structure.a[structure.kin_rows, 2 * mpc._c :] = self._turning.block
+            structure.set_kinematics(self._turning.kin_values)
             structure.kinematics_of = self._turning
         return self._turning
 

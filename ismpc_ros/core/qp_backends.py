@@ -35,6 +35,14 @@ BACKENDS: dict[str, str | None] = {
 #: DAQP's primal feasibility tolerance unless the caller asks for another one
 DAQP_PRIMAL_TOL = 1e-9
 
+#: a working set codes each row (simple bounds first) as DAQP's sense does: inactive, active at
+#: its upper bound, active at its lower bound; equality rows are active whatever it says
+WORKING_SET_INACTIVE = 0
+WORKING_SET_UPPER = 1
+WORKING_SET_LOWER = 3
+_DAQP_EQUALITY = 5
+_CODE_OF_SIGN = np.array([WORKING_SET_LOWER, WORKING_SET_INACTIVE, WORKING_SET_UPPER], np.int32)
+
 #: tolerances that make the other solvers agree with the active-set solution to 1e-8
 _TOLERANCES: dict[str, dict[str, float]] = {
     "piqp": {
@@ -61,9 +69,22 @@ class QpBackend(Protocol):
     name: str
 
     def solve(
-        self, f: np.ndarray, a: np.ndarray, lower: np.ndarray, upper: np.ndarray
+        self,
+        f: np.ndarray,
+        a: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        working_set: np.ndarray | None = None,
     ) -> QpResult:
-        """Solve with new linear cost, constraint matrix and bounds (simple bounds first)."""
+        """Solve with new linear cost, constraint matrix and bounds (simple bounds first).
+
+        `working_set` is a guess of the rows active at the solution (see WORKING_SET_UPPER),
+        used by solvers that can start from one and ignored by the others.
+        """
+        ...
+
+    def working_set(self) -> np.ndarray | None:
+        """The rows active at the last solution, coded as the guess of solve (None: unknown)."""
         ...
 
 
@@ -95,43 +116,77 @@ class DaqpBackend:
         self._warm_start = warm_start
         self._model: object | None = None
         self._sense = np.zeros(num_bounds + num_rows, dtype=np.int32)
-        self._sense[num_bounds : num_bounds + num_equalities] = 5  # equality rows
+        self._equalities = slice(num_bounds, num_bounds + num_equalities)
+        self._sense[self._equalities] = _DAQP_EQUALITY
+        self._guess = self._sense.copy()  # the working set handed to DAQP
+        self._lam: np.ndarray | None = None  # multipliers of the last solution
+        #: DAQP's iterations in the last solve (its retry from scratch included)
+        self.iterations = 0
 
-    def _setup(self, f, a, lower, upper) -> bool:
+    def _setup(self, f, a, lower, upper, sense: np.ndarray | None = None) -> bool:
         model = self._daqp.Model()
         model.settings = self._settings
-        flag, _ = model.setup(self._h, f, a, upper, lower, self._sense.copy())
+        flag, _ = model.setup(
+            self._h, f, a, upper, lower, (self._sense if sense is None else sense).copy()
+        )
         if flag < 0:
             return False
         self._model = model
         return True
 
-    def solve(self, f, a, lower, upper) -> QpResult:
-        """Solve, updating the persistent workspace in place (bounds within +-1e30)."""
+    def solve(self, f, a, lower, upper, working_set=None) -> QpResult:
+        """Solve, updating the persistent workspace in place (bounds within +-1e30).
+
+        With `working_set`, DAQP starts from those active rows (see WORKING_SET_UPPER) rather
+        than from the rows active at the previous solution: a caller that knows how its rows
+        moved since (a receding horizon shifts them by a sample) hands the shifted set. Any
+        guess gives the same solution, to DAQP's tolerance; a good one saves iterations.
+        """
         started = time.perf_counter()
         if not self._warm_start:
-            x, _, exitflag, _ = self._daqp.solve(
+            x, _, exitflag, info = self._daqp.solve(
                 self._h, f, a, upper, lower, self._sense.copy(), **self._settings
             )
+            self._lam = info["lam"] if exitflag > 0 else None
+            self.iterations = info["iterations"]
             return self._result(x, exitflag, time.perf_counter() - started)
+        sense = None
+        if working_set is not None:
+            sense = self._guess
+            sense[:] = working_set
+            sense[self._equalities] = _DAQP_EQUALITY
         model = self._model
         if model is None:
-            if not self._setup(f, a, lower, upper):
+            if not self._setup(f, a, lower, upper, sense):
                 return QpResult(False, None, "solver_error", time.perf_counter() - started)
             model = self._model
-        else:
+        elif sense is None:
             model.update(f=f, A=a, bupper=upper, blower=lower)
-        x, _, exitflag, _ = model.solve()
+        else:
+            model.update(f=f, A=a, bupper=upper, blower=lower, sense=sense)
+        x, _, exitflag, info = model.solve()
+        self.iterations = info["iterations"]
         if exitflag <= 0:
             # an active set carried over from a very different problem can stall DAQP:
             # retry once from scratch before reporting a failure
             self._model = None
             if self._setup(f, a, lower, upper):
-                x, _, exitflag, _ = self._model.solve()
+                x, _, exitflag, info = self._model.solve()
+                self.iterations += info["iterations"]
         elapsed = time.perf_counter() - started
         if exitflag <= 0:
             self._model = None
+        self._lam = info["lam"] if exitflag > 0 else None
         return self._result(x, exitflag, elapsed)
+
+    def working_set(self) -> np.ndarray | None:
+        """Rows active at the last solution (int32, coded as WORKING_SET_UPPER says)."""
+        lam = self._lam
+        if lam is None:
+            return None
+        codes = np.sign(lam, out=np.empty(lam.shape, np.int32), casting="unsafe")  # -1, 0, 1
+        codes += 1
+        return _CODE_OF_SIGN.take(codes)
 
     @staticmethod
     def _result(x, exitflag: int, elapsed: float) -> QpResult:
@@ -182,8 +237,12 @@ class QpsolversBackend:
         ub[:b] = np.where(upper[:b] < INFINITE_BOUND, upper[:b], np.inf)
         return lb, ub
 
-    def solve(self, f, a, lower, upper) -> QpResult:
-        """Solve through qpsolvers.solve_qp."""
+    def working_set(self) -> None:
+        """Unknown: the solvers behind qpsolvers report no active set here."""
+        return None
+
+    def solve(self, f, a, lower, upper, working_set=None) -> QpResult:
+        """Solve through qpsolvers.solve_qp (every solve from scratch: `working_set` unused)."""
         started = time.perf_counter()
         b, k = self._num_bounds, self._num_equalities
         row_lower, row_upper = lower[b:], upper[b:]

@@ -1,0 +1,269 @@
+"""The coupled QP of a turning walk, built fast and started from the shifted active set.
+
+IsMpc.build_coupled writes the coupled QP through block views and per-plan data; solve_coupled
+starts DAQP from the previous tick's active rows moved with the horizon. Neither may change
+what is solved: the oracles here are the coupled QP written out again from its definition
+(doc/turning.md, section 2), one sample and one footstep at a time with plain Python, and that
+QP solved by another solver (quadprog through qpsolvers) and by DAQP from scratch. Costs are
+printed by `python -m ismpc_ros bench`, never asserted here.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+from factories import ROBOTS, robot_config
+
+from ismpc_ros.core.footsteps import FootstepPlan
+from ismpc_ros.core.gait import turn_in_place_footsteps
+from ismpc_ros.core.ismpc import IsMpc, common_yaw
+from ismpc_ros.core.qp_backends import (
+    INFINITE_BOUND,
+    WORKING_SET_INACTIVE,
+    WORKING_SET_LOWER,
+    WORKING_SET_UPPER,
+    DaqpBackend,
+    make_backend,
+)
+from ismpc_ros.core.simulation import ClosedLoop
+
+#: (velocity (vx, vy) [m/s], yaw rate [rad/s]) of the walks, or a finite 90-degree turn
+WALKS = {
+    "circle": ((0.1, 0.0), 0.1),
+    "tight circle": ((0.1, 0.0), 0.3),
+    "in place": ((0.0, 0.0), 0.6),
+    "quarter turn": None,
+}
+
+
+@cache
+def walk_ticks(robot: str, walk: str, seconds: float = 4.0) -> tuple:
+    """(t, plan, state) of every tick of a closed-loop walk."""
+    cfg = robot_config(robot)
+    command = WALKS[walk]
+    if command is None:
+        loop = ClosedLoop(cfg, footstep_plan=turn_in_place_footsteps(cfg, math.pi / 2))
+    else:
+        loop = ClosedLoop(cfg, command[0], yaw_rate_rad_s=command[1])
+    out = []
+    for _ in range(int(round(seconds / cfg.sampling_time_s))):
+        t, state = loop.time_s, loop.state.copy()
+        record = loop.step()
+        assert "fell" not in record, record["fell"]
+        out.append((t, loop.schedule.window(t), state))
+    return tuple(out)
+
+
+def reference_problem(mpc: IsMpc, t: float, plan: FootstepPlan, state: np.ndarray):
+    """The coupled QP at t, written out from doc/turning.md without IsMpc's caches.
+
+    Returns (hessian diagonal, f, A, lower, upper): variables ZMP velocities x, y (C each),
+    footsteps x, y (cap each, relative to footstep 0); rows: the stability equalities x, y,
+    the ZMP rows along the region's first axis, along its second, the kinematic rows along
+    the previous footstep's x axis, along its y axis.
+    """
+    cfg = mpc.config
+    c, cap, delta = cfg.horizon_steps, mpc.max_footsteps, cfg.sampling_time_s
+    n, m = 2 * c + 2 * cap, 2 + 2 * c + 2 * cap
+    pos = plan.positions_in_world.tolist()
+    yaws = plan.yaws_rad.tolist()
+    landing = plan.landing_times_s.tolist()
+    ds_end = plan.ds_end_times_s.tolist()
+    rows = len(pos)  # footstep rows: -1, 0 (realized), 1.. (candidates)
+    o = (float(state[0, 2]), float(state[1, 2]))
+    origin = pos[1]  # footsteps relative to footstep 0
+    horizon_end = t + c * delta
+    # footstep row r >= 2 is variable r - 2; those landing inside the horizon are constrained
+    inside = [r for r in range(2, rows) if landing[r] < horizon_end - 1e-12]
+    f_in = min(len(inside), cap)
+    a = np.zeros((m, n))
+    lower = np.zeros(m)
+    upper = np.zeros(m)
+
+    # stability: x_u - o - (tail - o e^{-eta T_c}) = b' Xdot
+    eta = cfg.eta
+    tail = mpc.anticipative_tail(t, plan)
+    decay = math.exp(-eta * c * delta)
+    for axis in range(2):
+        a[axis, axis * c : (axis + 1) * c] = mpc.stability_row
+        value = (float(state[axis, 0]) + float(state[axis, 1]) / eta - o[axis] - tail[axis]) + o[
+            axis
+        ] * decay
+        lower[axis] = upper[axis] = value
+
+    # ZMP rows: z_k - c_k = M_k u, u in the footprint box, M = (1 - s) R_a + s R_b
+    half = (cfg.footprint_x_m / 2, cfg.footprint_y_m / 2)
+    for k in range(c):
+        tk = t + (k + 1) * delta
+        ramp = max(i for i in range(1, rows) if landing[i] <= tk + 1e-12)
+        width = max(ds_end[ramp] - landing[ramp], 1e-12)
+        s = min(max((tk - landing[ramp]) / width, 0.0), 1.0)
+        weights = {ramp - 1: 1.0 - s, ramp: s}
+        mc = (1 - s) * math.cos(yaws[ramp - 1]) + s * math.cos(yaws[ramp])
+        ms = (1 - s) * math.sin(yaws[ramp - 1]) + s * math.sin(yaws[ramp])
+        scale2 = mc * mc + ms * ms
+        for axis, (qx, qy) in enumerate(((mc, ms), (-ms, mc))):
+            row = 2 + axis * c + k
+            for i in range(k + 1):
+                a[row, i] = qx * delta
+                a[row, c + i] = qy * delta
+            # M^T (o + L Xdot - c_k) with c_k = sum_r w_r p_r, p_r = origin + x'_r if variable
+            const_x = o[0]
+            const_y = o[1]
+            for r, w in weights.items():
+                if r >= 2:
+                    a[row, 2 * c + r - 2] -= qx * w
+                    a[row, 2 * c + cap + r - 2] -= qy * w
+                    const_x -= w * origin[0]
+                    const_y -= w * origin[1]
+                else:
+                    const_x -= w * pos[r][0]
+                    const_y -= w * pos[r][1]
+            center = -(qx * const_x + qy * const_y)
+            lower[row] = center - scale2 * half[axis]
+            upper[row] = center + scale2 * half[axis]
+
+    # kinematic rows: R(theta_{r-1})^T (p_r - p_{r-1}) in its box (standing footstep: fixed)
+    kin = 2 + 2 * c
+    ell = cfg.foot_separation_m
+    box = (cfg.admissible_x_m / 2, cfg.admissible_y_m / 2)
+    standing = plan.num_steps + 2 if plan.num_steps < rows - 2 else None  # its row
+    for j in range(cap):
+        r = j + 2
+        # (the rows of footsteps beyond the horizon, or beyond the plan, are free)
+        cp, sp = math.cos(yaws[min(r - 1, rows - 1)]), math.sin(yaws[min(r - 1, rows - 1)])
+        for axis, (qx, qy) in enumerate(((cp, sp), (-sp, cp))):
+            row = kin + axis * cap + j
+            a[row, 2 * c + j] = qx
+            a[row, 2 * c + cap + j] = qy
+            if j:
+                a[row, 2 * c + j - 1] = -qx
+                a[row, 2 * c + cap + j - 1] = -qy
+            if j >= f_in:
+                lower[row], upper[row] = -INFINITE_BOUND, INFINITE_BOUND
+            elif r == standing:
+                d = (pos[r][0] - pos[r - 1][0], pos[r][1] - pos[r - 1][1])
+                lower[row] = upper[row] = qx * d[0] + qy * d[1]
+            else:
+                nominal = plan.sides[r] * ell if axis else 0.0
+                lower[row] = nominal - box[axis]
+                upper[row] = nominal + box[axis]
+
+    # cost ||Xdot||^2 + mu ||X_f - X_f_hat||^2 (targets beyond the plan: its last footstep)
+    mu = cfg.footstep_weight
+    hessian = np.array([2.0] * (2 * c) + [2.0 * mu] * (2 * cap))
+    f = np.zeros(n)
+    for j in range(cap):
+        target = pos[min(j + 2, rows - 1)]
+        f[2 * c + j] = -2.0 * mu * (target[0] - origin[0])
+        f[2 * c + cap + j] = -2.0 * mu * (target[1] - origin[1])
+    return hessian, f, a, lower, upper
+
+
+def stacked(solution, c: int) -> np.ndarray:
+    """The coupled QP's variables (x, y ZMP velocities, x, y footsteps) of an MpcSolution."""
+    sx, sy = solution._solutions
+    return np.concatenate([sx[:c], sy[:c], sx[c:], sy[c:]])
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("walk", sorted(WALKS))
+def test_the_coupled_qp_built_is_the_one_written_out_from_its_definition(robot, walk):
+    mpc = IsMpc(robot_config(robot))
+    coupled = 0
+    for t, plan, state in walk_ticks(robot, walk):
+        problem, f_in = mpc.build_coupled(t, plan, state)
+        hessian, f, a, lower, upper = reference_problem(mpc, t, plan, state)
+        np.testing.assert_allclose(problem.a, a, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(problem.lower, lower, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(problem.upper, upper, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(problem.f, f, rtol=0, atol=1e-12)
+        coupled += common_yaw(plan) is None
+    assert coupled > 20  # turning windows were met, not only straight or one-yaw ones
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_plans_that_take_turns_in_one_gait_generator_keep_their_own_kinematic_rows(robot):
+    # the kinematic block of A belongs to a plan: two walks solved alternately by one IsMpc
+    mpc = IsMpc(robot_config(robot))
+    first, second = walk_ticks(robot, "circle"), walk_ticks(robot, "in place")
+    for (t1, p1, s1), (t2, p2, s2) in list(zip(first, second))[::4]:
+        for t, plan, state in ((t1, p1, s1), (t2, p2, s2)):
+            problem, _ = mpc.build_coupled(t, plan, state)
+            _, _, a, _, _ = reference_problem(mpc, t, plan, state)
+            np.testing.assert_allclose(problem.a, a, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("walk", sorted(WALKS))
+def test_the_warm_started_coupled_solution_is_the_qp_solved_by_other_solvers(robot, walk):
+    cfg = robot_config(robot)
+    c = cfg.horizon_steps
+    mpc = IsMpc(cfg)
+    m = 2 + 2 * c + 2 * mpc.max_footsteps
+    checked = 0
+    for i, (t, plan, state) in enumerate(walk_ticks(robot, walk)):
+        solution = mpc.solve_coupled(t, plan, state)  # every tick: the guess follows the walk
+        assert solution.found, solution.status
+        if i % 5:
+            continue
+        hessian, f, a, lower, upper = reference_problem(mpc, t, plan, state)
+        cold = make_backend("daqp", hessian, m, num_equalities=2, warm_start=False)
+        other = make_backend("quadprog", hessian, m, num_equalities=2)
+        by_cold, by_other = cold.solve(f, a, lower, upper), other.solve(f, a, lower, upper)
+        assert by_cold.found and by_other.found
+        x = stacked(solution, c)
+        np.testing.assert_allclose(x, by_cold.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(x, by_other.x, rtol=0, atol=1e-7)
+        checked += 1
+    assert checked >= 10
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_shifted_working_set_saves_iterations_and_nothing_else(robot):
+    # the same walk solved with the guess and with DAQP's own warm start (the rows active at
+    # the previous solution, unshifted): equal solutions, fewer iterations with the guess
+    cfg = robot_config(robot)
+    c = cfg.horizon_steps
+    guessed, unguessed = IsMpc(cfg), IsMpc(cfg)
+    with_guess = without = 0
+    for t, plan, state in walk_ticks(robot, "circle"):
+        a = guessed.solve_coupled(t, plan, state)
+        with_guess += guessed._coupled.backend.iterations
+        problem, _ = unguessed.build_coupled(t, plan, state)
+        backend = unguessed._coupled.backend
+        result = backend.solve(problem.f, problem.a, problem.lower, problem.upper)
+        without += backend.iterations
+        assert a.found and result.found
+        np.testing.assert_allclose(stacked(a, c), result.x, rtol=0, atol=1e-9)
+    assert with_guess < 0.7 * without, (with_guess, without)
+
+
+def test_daqp_reports_and_takes_working_sets():
+    # min (x0 - 2)^2 + (x1 + 3)^2 + x2^2 s.t. x0 + x1 + x2 = 0, x0 <= 1, x1 >= -1, |x2| <= 5
+    h = np.array([2.0, 2.0, 2.0])
+    f = np.array([-4.0, 6.0, 0.0])
+    a = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    lower = np.array([0.0, -INFINITE_BOUND, -1.0, -5.0])
+    upper = np.array([0.0, 1.0, INFINITE_BOUND, 5.0])
+    backend = DaqpBackend(h, 4, num_equalities=1)
+    reference = backend.solve(f, a, lower, upper)
+    np.testing.assert_allclose(reference.x, [1.0, -1.0, 0.0], atol=1e-12)
+    codes = backend.working_set()
+    assert codes.dtype == np.int32
+    assert codes[1:].tolist() == [WORKING_SET_UPPER, WORKING_SET_LOWER, WORKING_SET_INACTIVE]
+    # any guess, good or bad, gives the same solution
+    for guess in ([0, 0, 0, 0], [0, 1, 3, 1], [0, 3, 1, 3], codes.tolist()):
+        fresh = DaqpBackend(h, 4, num_equalities=1)
+        for backend_ in (fresh, backend):
+            result = backend_.solve(f, a, lower, upper, working_set=np.array(guess, np.int32))
+            assert result.found
+            np.testing.assert_allclose(result.x, reference.x, atol=1e-12)
+    other = make_backend("quadprog", h, 4)
+    assert other.working_set() is None
+    np.testing.assert_allclose(
+        other.solve(f, a, lower, upper, working_set=codes).x, reference.x, atol=1e-9
+    )
