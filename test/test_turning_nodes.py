@@ -13,6 +13,7 @@ never on wall-clock time.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -471,3 +472,90 @@ def test_cmd_vel_turns_in_the_base_frame_then_walks_along_the_new_heading(tmp_pa
         [clamped, 0.0]
     )
     assert int(diag["clamped_commands"]) >= 1
+
+
+# --- the plan node's command and plan inputs, in process --------------------------------------
+@pytest.fixture
+def nao_context():
+    """rclpy with NAO's params file, in this file's first domain (no graph runs meanwhile)."""
+    import rclpy
+    from factories import params_path
+
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init(
+        args=["test", "--ros-args", "--params-file", str(params_path("nao"))],
+        domain_id=DOMAINS["plan"],
+    )
+    yield
+    rclpy.try_shutdown()
+
+
+def _diagnostic_values(sent) -> list[dict[str, str]]:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    return [
+        {kv.key: kv.value for kv in status.values} | {"message": status.message}
+        for _, msg in sent
+        if isinstance(msg, DiagnosticArray)
+        for status in msg.status
+    ]
+
+
+def test_the_plan_node_clamps_a_turn_once_and_refuses_a_non_finite_one(nao_context):
+    from geometry_msgs.msg import Twist
+
+    from ismpc_ros.nodes.footstep_plan_node import FootstepPlanNode
+
+    node = FootstepPlanNode()
+    try:
+        sent = []
+        for pub in list(node.publishers):
+            pub.publish = lambda msg, topic=pub.topic_name: sent.append((topic, msg))
+        config = node.config
+        limit = config.max_step_yaw_rad / config.step_duration_s  # 0.7 rad/s on NAO
+        twist = Twist()
+        twist.linear.x, twist.angular.z = 0.05, 5.0
+        for _ in range(3):  # the same command three times: clamped three times, said once
+            node.on_cmd_vel(twist)
+        assert node.velocity.yaw_rate_rad_s == pytest.approx(limit)
+        assert node.clamped_commands == 3
+        warned = [v for v in _diagnostic_values(sent) if v["message"] == "cmd_vel clamped"]
+        assert len(warned) == 1
+        assert float(warned[0]["cmd_vel_requested_rad_s"]) == 5.0
+        assert float(warned[0]["cmd_vel_clamped_rad_s"]) == pytest.approx(limit)
+        # the candidates turn by max_step_yaw_rad a step, in the base frame
+        window = node.schedule.window(0.0)
+        steps = np.diff(window.yaws_in_world_rad[1:])
+        assert steps == pytest.approx([config.max_step_yaw_rad] * len(steps))
+        for bad in (math.nan, math.inf, 1e7):
+            twist.angular.z = bad
+            node.on_cmd_vel(twist)
+        assert node.health.rejected == 3
+        assert node.velocity.yaw_rate_rad_s == pytest.approx(limit)  # the last valid command
+        twist.angular.z = -0.2  # within the limits: taken as it is, no WARN
+        node.on_cmd_vel(twist)
+        assert node.velocity.yaw_rate_rad_s == -0.2 and node.clamped_commands == 3
+    finally:
+        node.destroy_node()
+
+
+def test_an_external_plan_is_read_at_the_walks_turn_count(nao_context):
+    from ismpc_ros.nodes.footstep_plan_node import FootstepPlanNode
+
+    node = FootstepPlanNode()
+    try:
+        # a robot that has turned round once: its support footstep at 2 pi + 0.3
+        support = node.schedule.support
+        node.schedule.support = replace(support, yaw_rad=2.0 * math.pi + 0.3)
+        steps = [
+            CandidateFootstep(0.0, 0.05, LEFT, 1.0, 1.2, 0.5),
+            CandidateFootstep(0.0, -0.05, RIGHT, 1.5, 1.7, 0.7),
+        ]
+        read = path_to_candidates(candidates_to_path(steps), 0.4, 0.5)
+        assert [fs.yaw_rad for fs in node.aligned(read)] == pytest.approx(
+            [2.0 * math.pi + 0.5, 2.0 * math.pi + 0.7]
+        )
+        node.schedule.support = support  # yaw 0: the plan as it is read
+        assert node.aligned(read) is read
+    finally:
+        node.destroy_node()
