@@ -6,7 +6,7 @@ support sole; ``estimator``: leg odometry from the body's sensors):
 
 - a turn in place by yaw rate (velocity 0, ``--turn-rate``, default 0.4 rad/s) until the plan
   has turned by a full turn and a step more;
-- a circle of 1 m radius at 0.1 m/s and 0.1 rad/s, once round.
+- a circle of 1 m radius at 0.1 m/s and 0.1 rad/s, once round and a quarter more.
 
 It prints, per walk: fell or not; the final yaw of the plan (the support footstep's) and of
 the body's soles; the CoM's distance from the circle (the controller's CoM, read in the plan's
@@ -37,6 +37,8 @@ CIRCLE_SPEED_MPS = 0.1
 #: the start from rest, left out of the circle's distance [s]
 START_S = 2.0
 DEFAULT_TURN_RATE_RAD_S = 0.4
+#: a step in the figures has at least this many commands (the walk's last, cut short, not)
+MIN_COMMANDS = 5
 SOURCES = ("ground_truth", "estimator")
 
 
@@ -66,7 +68,8 @@ def per_step_yaw_errors(series: dict[str, np.ndarray]) -> list[dict[str, float]]
     - ``body_left``, ``body_right``: over the step's ticks, the largest |the body's sole yaw -
       the plan's| (the servos' tracking and the feet's slip in yaw, accumulated);
     - ``body_gain_left``, ``body_gain_right``: how much that body error grew over the step
-      (its last tick minus its first, signed: the slip of the step).
+      (its last tick minus its first, signed: the slip of the step);
+    - ``start_s``, ``end_s``, ``commands``: the step's interval and its number of commands.
     """
     errors = series["ik_sole_yaw_error"]
     t_ik = errors[:, 0] * 1e-9 if len(errors) else np.zeros(0)
@@ -79,7 +82,7 @@ def per_step_yaw_errors(series: dict[str, np.ndarray]) -> list[dict[str, float]]
     for start, end in step_intervals(series):
         ik = (t_ik >= start) & (t_ik < end)
         ticks = (t >= start) & (t < end)
-        row: dict[str, float] = {"start_s": start, "end_s": end}
+        row: dict[str, float] = {"start_s": start, "end_s": end, "commands": int(ik.sum())}
         for column, side in ((1, "left"), (2, "right")):
             row[f"ik_{side}"] = float(np.abs(errors[ik, column]).max()) if ik.any() else 0.0
             values = body[side][ticks]
@@ -94,6 +97,13 @@ def circle_distance(com_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
     walking = t >= START_S
     com = np.asarray(com_xy, dtype=float)[walking]
     return np.abs(np.hypot(com[:, 0], com[:, 1] - CIRCLE_RADIUS_M) - CIRCLE_RADIUS_M)
+
+
+def travelled_deg(com_xy: np.ndarray) -> float:
+    """How far round the circle's centre (0, R) the CoM went, unwrapped [deg]."""
+    com = np.asarray(com_xy, dtype=float)
+    angle = np.unwrap(np.arctan2(com[:, 0], CIRCLE_RADIUS_M - com[:, 1]))
+    return float(np.degrees(angle[-1] - angle[0]))
 
 
 def planned_heading(series: dict[str, np.ndarray]) -> float:
@@ -111,18 +121,18 @@ def body_heading(series: dict[str, np.ndarray]) -> float:
 def turn_duration_s(turn_rate_rad_s: float, robot: str = "nao") -> float:
     """How long the turn in place walks: a full turn of the plan and two steps more [s].
 
-    The steps take about 1.15 T_s on the body (STA lengthens some), so the walk is
+    The steps take up to about 1.3 T_s on the body (STA lengthens some), so the walk is
     long enough for the plan to reach 2 pi at the nominal step's yaw.
     """
     config = load_robot(robot)
     steps = math.ceil(2.0 * math.pi / (abs(turn_rate_rad_s) * config.step_duration_s)) + 2
-    return round(1.15 * steps * config.step_duration_s + 1.0, 1)
+    return round(1.3 * steps * config.step_duration_s + 1.0, 1)
 
 
 def summarize(name: str, result: dict[str, Any]) -> dict[str, Any]:
     """The figures of one walk (the module docstring's list)."""
     series = result["series"]
-    steps = per_step_yaw_errors(series)
+    steps = [r for r in per_step_yaw_errors(series) if r["commands"] >= MIN_COMMANDS]
     ik = np.array([max(r["ik_left"], r["ik_right"]) for r in steps]) if steps else np.zeros(1)
     body = np.array([max(r["body_left"], r["body_right"]) for r in steps]) if steps else ik
     gains = np.array([[r["body_gain_left"], r["body_gain_right"]] for r in steps])
@@ -171,7 +181,7 @@ def run_walks(
             rate = CIRCLE_SPEED_MPS / CIRCLE_RADIUS_M
             results[f"circle {source}"] = run_body_walk(
                 BodyWalkSettings(
-                    duration_s=round(1.15 * 2.0 * math.pi / rate + START_S, 1),
+                    duration_s=round(1.25 * 2.0 * math.pi / rate + START_S, 1),
                     velocity_mps=(CIRCLE_SPEED_MPS, 0.0),
                     yaw_rate_rad_s=rate,
                     state_source=source,
@@ -230,20 +240,26 @@ def plot(results: dict[str, dict[str, Any]], out_png: str | Path) -> Path:
     ax.set_title("1 m circle, 0.1 m/s, 0.1 rad/s", fontsize=10)
     ax.legend(fontsize=7)
 
-    for ax, key, title in (
-        (axes[1, 0], "ik", "IK: reached - commanded sole yaw (HipYawPitch shared)"),
-        (axes[1, 1], "body", "body: sole yaw - planned yaw (tracking and slip)"),
-    ):
-        for name, result in results.items():
-            rows = per_step_yaw_errors(result["series"])
-            worst = [max(r[f"{key}_left"], r[f"{key}_right"]) for r in rows]
-            ax.plot(np.degrees(worst), lw=0.9, marker=".", ms=3, label=name)
-        ax.set_xlabel("step")
-        ax.set_ylabel("largest |yaw error| in the step, both feet [deg]")
-        if key == "ik":
-            ax.set_yscale("log")
-        ax.set_title(title, fontsize=10)
-        ax.legend(fontsize=7)
+    ax = axes[1, 0]
+    for name, result in results.items():
+        rows = [r for r in per_step_yaw_errors(result["series"]) if r["commands"] >= MIN_COMMANDS]
+        worst = [max(r["ik_left"], r["ik_right"]) for r in rows]
+        ax.plot(np.degrees(worst), lw=0.9, marker=".", ms=3, label=name)
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_ylabel("largest |yaw error| in the step, both feet [deg]")
+    ax.set_title("IK: reached - commanded sole yaw (one HipYawPitch for both legs)", fontsize=10)
+    ax.legend(fontsize=7)
+    ax = axes[1, 1]
+    for name, result in results.items():
+        rows = [r for r in per_step_yaw_errors(result["series"]) if r["commands"] >= MIN_COMMANDS]
+        gain = [0.5 * (r["body_gain_left"] + r["body_gain_right"]) for r in rows]
+        ax.plot(np.degrees(gain), lw=0.9, marker=".", ms=3, label=name)
+    ax.axhline(0.0, color="grey", lw=0.6)
+    ax.set_xlabel("step")
+    ax.set_ylabel("change of (body - plan) sole yaw over the step, mean of feet [deg]")
+    ax.set_title("body: heading lost (or gained) per step", fontsize=10)
+    ax.legend(fontsize=7)
     fig.suptitle("NAO on the MuJoCo body turning: IS-MPC + STA, yawed soles", fontsize=11)
     path = Path(out_png)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -273,6 +289,9 @@ def main(argv: list[str] | None = None) -> int:
                     "median": round(float(np.median(d)), 2),
                     "max": round(float(d.max()), 2),
                 }
+                figures[f"circle_travelled_deg_{label.replace(' ', '_')}"] = round(
+                    travelled_deg(series[key]), 1
+                )
         print(figures)
     print("plot:", plot(results, args.out))
     return 0
