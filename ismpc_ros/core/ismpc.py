@@ -586,7 +586,9 @@ class _CoupledStructure:
         self._flat = a.reshape(-1)
         # the working set of the last solution, for the next tick's guess
         self._c, self._cap, self._delta = c, cap, mpc._delta
-        self._previous: tuple[float, list[float], np.ndarray] | None = None
+        self._previous: tuple[float, list[float]] | None = None
+        self._codes = np.zeros(m + 1, dtype=np.int32)  # the last one: an inactive sentinel
+        self._moves: dict[tuple[int, int, int], np.ndarray] = {}
         self._guess = np.zeros(m, dtype=np.int32)
 
     def set_kinematics(self, values: np.ndarray) -> None:
@@ -595,7 +597,8 @@ class _CoupledStructure:
 
     def remember(self, t_s: float, landings: list[float]) -> None:
         """Keep the rows active at the solution just found (tick t_s, the plan's landings)."""
-        self._previous = (t_s, landings, self.backend.working_set())
+        codes = self.backend.working_set(out=self._codes[:-1])
+        self._previous = None if codes is None else (t_s, landings)
 
     def forget(self) -> None:
         """No guess for the next tick (the last solve failed)."""
@@ -613,23 +616,33 @@ class _CoupledStructure:
         previous = self._previous
         if previous is None:
             return None
-        t_prev, landings_prev, codes = previous
-        if codes is None:
-            return None
-        c, cap = self._c, self._cap
+        t_prev, landings_prev = previous
         shift = round((t_s - t_prev) / self._delta)
-        if not 0 <= shift < c:
+        if not 0 <= shift < self._c:
             return None
         landed = bisect_left(landings_prev, landings[0] - 0.5 * self._delta)
-        guess = self._guess
-        zmp, zmp_prev = guess[2 : 2 + 2 * c].reshape(2, c), codes[2 : 2 + 2 * c].reshape(2, c)
-        zmp[:, : c - shift] = zmp_prev[:, shift:]
-        zmp[:, c - shift :] = zmp_prev[:, c - 1 :]
-        kin, kin_prev = guess[2 + 2 * c :].reshape(2, cap), codes[2 + 2 * c :].reshape(2, cap)
+        key = (shift, landed, f_in)
+        index = self._moves.get(key)
+        if index is None:
+            if len(self._moves) > 64:  # irregular ticks: keep the memo small
+                self._moves.clear()
+            index = self._moves[key] = self._move(shift, landed, f_in)
+        return np.take(self._codes, index, out=self._guess)
+
+    def _move(self, shift: int, landed: int, f_in: int) -> np.ndarray:
+        """Where guess reads each row in the previous codes (index m: the inactive sentinel)."""
+        c, cap = self._c, self._cap
+        m = 2 + 2 * c + 2 * cap
+        index = [0, 1] + [m] * (m - 2)
         keep = max(min(cap - landed, f_in), 0)
-        kin[:, :keep] = kin_prev[:, landed : landed + keep]
-        kin[:, keep:] = 0
-        return guess
+        for axis in range(2):
+            zmp = 2 + axis * c
+            for k in range(c):
+                index[zmp + k] = zmp + min(k + shift, c - 1)
+            kin = 2 + 2 * c + axis * cap
+            for j in range(keep):
+                index[kin + j] = kin + j + landed
+        return np.array(index, dtype=np.intp)
 
 
 def _view(array: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

@@ -83,7 +83,7 @@ class QpBackend(Protocol):
         """
         ...
 
-    def working_set(self) -> np.ndarray | None:
+    def working_set(self, out: np.ndarray | None = None) -> np.ndarray | None:
         """The rows active at the last solution, coded as the guess of solve (None: unknown)."""
         ...
 
@@ -119,6 +119,7 @@ class DaqpBackend:
         self._equalities = slice(num_bounds, num_bounds + num_equalities)
         self._sense[self._equalities] = _DAQP_EQUALITY
         self._guess = self._sense.copy()  # the working set handed to DAQP
+        self._signs = np.zeros_like(self._sense)
         self._lam: np.ndarray | None = None  # multipliers of the last solution
         #: DAQP's iterations in the last solve (its retry from scratch included)
         self.iterations = 0
@@ -179,14 +180,17 @@ class DaqpBackend:
         self._lam = info["lam"] if exitflag > 0 else None
         return self._result(x, exitflag, elapsed)
 
-    def working_set(self) -> np.ndarray | None:
-        """Rows active at the last solution (int32, coded as WORKING_SET_UPPER says)."""
+    def working_set(self, out: np.ndarray | None = None) -> np.ndarray | None:
+        """Rows active at the last solution (int32, coded as WORKING_SET_UPPER says).
+
+        Written into `out` (int32, one entry per row) when given.
+        """
         lam = self._lam
         if lam is None:
             return None
-        codes = np.sign(lam, out=np.empty(lam.shape, np.int32), casting="unsafe")  # -1, 0, 1
-        codes += 1
-        return _CODE_OF_SIGN.take(codes)
+        signs = np.sign(lam, out=self._signs, casting="unsafe")  # -1, 0, 1: lower, -, upper
+        signs += 1
+        return _CODE_OF_SIGN.take(signs, out=out)
 
     @staticmethod
     def _result(x, exitflag: int, elapsed: float) -> QpResult:
@@ -237,7 +241,7 @@ class QpsolversBackend:
         ub[:b] = np.where(upper[:b] < INFINITE_BOUND, upper[:b], np.inf)
         return lb, ub
 
-    def working_set(self) -> None:
+    def working_set(self, out: np.ndarray | None = None) -> None:
         """Unknown: the solvers behind qpsolvers report no active set here."""
         return None
 
