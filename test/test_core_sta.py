@@ -191,7 +191,7 @@ def capture_sta(
 
 @cache
 def walk_ticks(robot: str, swing_bound: bool) -> tuple:
-    cfg = robot_config(robot).replace(sta_swing_time_bound=swing_bound)
+    cfg = setup_config(robot, swing_bound)
     return tuple(
         capture_sta(cfg, 2.5, DIAGONAL_VELOCITY[robot], RIGHT) + capture_sta(cfg, 2.5, None, LEFT)
     )
@@ -201,7 +201,10 @@ SETUPS = [(robot, swing) for robot in ROBOTS for swing in (False, True)]
 
 
 def setup_config(robot: str, swing_bound: bool):
-    return robot_config(robot).replace(sta_swing_time_bound=swing_bound)
+    """The paper's QP-STA (margins eps only; test_first_interval.py checks NAO's extra one)."""
+    return robot_config(robot).replace(
+        sta_swing_time_bound=swing_bound, sta_first_interval_margin=False
+    )
 
 
 # --- independent QP-STA data ------------------------------------------------------------------

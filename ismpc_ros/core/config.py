@@ -122,6 +122,14 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "(eps_t = distance / v_sw_max); false keeps only T_s_min there",
     ),
     ParamSpec(
+        "sta_first_interval_margin",
+        bool,
+        False,
+        "each margin of QP-STA is the larger of eps and what QP-MPC cannot reach of F over "
+        "its first sampling interval, where the ZMP starts at the state's and moves "
+        "linearly (feasibility.first_interval_shrink); false: the paper's eps_x, eps_y",
+    ),
+    ParamSpec(
         "sta_adapt_next_step",
         bool,
         True,
@@ -173,6 +181,7 @@ class RobotConfig:
     max_step_yaw_rad: float
     tail_preview_s: float
     sta_swing_time_bound: bool
+    sta_first_interval_margin: bool
     qp_backend: str
     swing_profile: str
     sta_adapt_next_step: bool

@@ -161,6 +161,42 @@ def feasibility_coefficients(
     return coefficients
 
 
+def first_interval_shrink(
+    t_s: float, plan: FootstepPlan, config: RobotConfig, zmp_xy: Sequence[float]
+) -> tuple[float, float, float, float]:
+    """How far inside F QP-MPC's own bounds lie because of its first interval, per bound row.
+
+    F lets the extreme ZMP trajectory x_z^{m/M} start at the edge of the ZMP region at t_k.
+    QP-MPC cannot: the ZMP of t_k is the state's z_k, and it moves linearly to the first
+    sample it constrains, t_{k+1}. Over [t_k, t_{k+1}] the integral of (7) thus misses
+    eta int_0^delta e^{-eta tau} (1 - tau / delta) d tau = 1 - (1 - e^{-eta delta}) / (eta delta)
+    times |z_k - x_z^{m/M}(t_k)|; exact while x_z^{m/M} is linear over the interval (a landing
+    inside it adds a kink, second order in delta). Rows as BOUND_ROWS, in the frame of F's
+    bounds (FeasibilityCoefficients.frame_yaw_rad; with yaws, the inner box of the current
+    step). About eta delta / 2 of the distance: 0.14 for NAO (delta = 0.05 s), 0.018 for HRP-4.
+    See doc/feasibility.md, "The first sampling interval".
+    """
+    x = config.eta * config.sampling_time_s
+    factor = 1.0 + math.expm1(-x) / x
+    cx, cy = (float(v) for v in plan.sliding_region_center(t_s))
+    zx, zy = float(zmp_xy[0]), float(zmp_xy[1])
+    hx, hy = 0.5 * config.footprint_x_m, 0.5 * config.footprint_y_m
+    if plan.has_yaw:
+        yaws = plan.yaws_rad.tolist()
+        frame = yaws[1]
+        kappa = sliding_region_scale(yaws[0], yaws[1], frame, hx, hy)
+        hx, hy = kappa * hx, kappa * hy
+        c, s = math.cos(frame), math.sin(frame)
+        cx, cy = c * cx + s * cy, c * cy - s * cx
+        zx, zy = c * zx + s * zy, c * zy - s * zx
+    return (
+        abs(zx - (cx - hx)) * factor,
+        abs(zx - (cx + hx)) * factor,
+        abs(zy - (cy - hy)) * factor,
+        abs(zy - (cy + hy)) * factor,
+    )
+
+
 def _box_reach(angles: Sequence[float], hx: float, hy: float) -> tuple[float, float]:
     """max over the angles of |c| hx + |s| hy and of |s| hx + |c| hy (c, s of each angle)."""
     reach_x = reach_y = 0.0

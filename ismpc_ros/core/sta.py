@@ -14,6 +14,11 @@ acted.
 Any finite plan and state give a finite decision: a plan or state so far out that the bounds of
 F overflow keeps the candidate timing with status StaStatus.OUT_OF_RANGE; a non-finite state or
 time raises StateError. A finite plan's standing footstep is no step: it is not timed.
+
+With ``sta_first_interval_margin`` (NAO's parameters) each margin is the larger of eps and what
+QP-MPC cannot reach of F over its first sampling interval (feasibility.first_interval_shrink):
+at delta = 0.05 s that loss reaches 7 mm, more than NAO's eps of 5 mm, and a timing F_est
+admits could leave QP-MPC infeasible.
 """
 
 from __future__ import annotations
@@ -27,7 +32,12 @@ import numpy as np
 
 from .config import RobotConfig
 from .errors import PlanError, StateError
-from .feasibility import LinearBounds, feasibility_coefficients, linearized_bounds
+from .feasibility import (
+    LinearBounds,
+    feasibility_coefficients,
+    first_interval_shrink,
+    linearized_bounds,
+)
 from .footsteps import FootstepPlan
 from .lip import divergent_component
 from .timing import StaStatus, TimingContext, TimingDecision
@@ -170,6 +180,20 @@ class StepTimingAdapter:
             dl_min = max(dl_min, _delta_lambda(eta, next_landing - ramp_start))
         return dl_min, dl_max, eps_t
 
+    def first_interval(
+        self, t_s: float, plan: FootstepPlan, state: np.ndarray
+    ) -> tuple[float, float, float, float]:
+        """QP-MPC's loss of F over its first interval, rows as BOUND_ROWS [m].
+
+        feasibility.first_interval_shrink of the state's ZMP with sta_first_interval_margin,
+        zeros without (the paper's QP-STA). Each row's margin is then max(eps, this): eps
+        already covers a loss up to its size, and a nominal walk lives within eps of F.
+        """
+        if not self.config.sta_first_interval_margin:
+            return (0.0, 0.0, 0.0, 0.0)
+        zmp = np.asarray(state, dtype=float)[:, 2]
+        return first_interval_shrink(t_s, plan, self.config, zmp)
+
     def problem(
         self, t_s: float, plan: FootstepPlan, state: np.ndarray, context: TimingContext
     ) -> tuple[StaProblem, LinearBounds, float]:
@@ -200,11 +224,17 @@ class StepTimingAdapter:
         # in the frame of F's bounds: the world, or the support footstep's when turning
         xu, yu = coefficients.in_frame(xc + xv / cfg.eta, yc + yv / cfg.eta)
         ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
+        s0, s1, s2, s3 = self.first_interval(t_s, plan, state)
         # lower bounds: ab dl + gb + eps <= xu ; upper bounds: xu <= ab dl + gb - eps
         problem = StaProblem(
             dl_hat,
             (ab[0], -ab[1], ab[2], -ab[3]),
-            (xu - gb[0] - ex, gb[1] - ex - xu, yu - gb[2] - ey, gb[3] - ey - yu),
+            (
+                xu - gb[0] - max(ex, s0),
+                gb[1] - max(ex, s1) - xu,
+                yu - gb[2] - max(ey, s2),
+                gb[3] - max(ey, s3) - yu,
+            ),
             dl_min,
             dl_max,
         )
@@ -348,7 +378,13 @@ class StepTimingAdapter:
             except PlanError:
                 return math.inf  # beyond what the bounds can represent: never chosen
             px, py = coefficients.in_frame(xu, yu)
-            return max(lo_x + ex - px, px - hi_x + ex, lo_y + ey - py, py - hi_y + ey)
+            s0, s1, s2, s3 = self.first_interval(t_s, retimed, state)
+            return max(
+                lo_x + max(ex, s0) - px,
+                px - hi_x + max(ex, s1),
+                lo_y + max(ey, s2) - py,
+                py - hi_y + max(ey, s3),
+            )
 
         shortest = cfg.step_duration_min_s
         longest = cfg.step_duration_max_s

@@ -28,6 +28,7 @@
     max_step_yaw_rad: 0.3        # per-step rotation limit, about 17 deg per step (not in the paper)
     tail_preview_s: 3.0
     sta_swing_time_bound: false  # LIP reproduction of Sect. V: see doc/reproduction.md, 'The swing-time bound'
+    sta_first_interval_margin: false  # the paper's QP-STA (delta = 0.01 s: the first interval costs < 1.5 mm)
     sta_adapt_next_step: true    # Sect. V-C: re-time the next step when QP-STA is infeasible
     qp_backend: daqp
     swing_profile: speed_bound   # at v_sw_max, then wait above the footstep (the paper's bound)

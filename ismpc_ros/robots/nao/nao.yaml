@@ -28,6 +28,7 @@
     max_step_yaw_rad: 0.35        # per-step rotation limit, about 20 deg per step (not in the paper)
     tail_preview_s: 1.5
     sta_swing_time_bound: true  # the robot's swing foot is bounded by v_sw_max
+    sta_first_interval_margin: true  # QP-STA minds QP-MPC's first interval (delta = 0.05 s): doc/feasibility.md
     sta_adapt_next_step: true    # Sect. V-C: re-time the next step when QP-STA is infeasible
     qp_backend: daqp
     swing_profile: cubic         # lands on time at zero speed: joint speeds NAO can follow
