@@ -28,7 +28,10 @@ Two engines run the same trial:
   deterministic, each trial in its own ROS_DOMAIN_ID; the model errors go to nao_sim_node as
   node-scoped parameters (``nao_sim_node:mass_scale`` ...), which the other nodes never see;
 - ``offline``: ``run_body_walk`` in one process (the same closed loop, equal to the graph to
-  1e-9 on the state estimate), about twenty times cheaper: for exploring push sizes.
+  1e-9 on the state estimate), about twenty times cheaper: for exploring push sizes;
+- ``lip``: no body at all, the controller's own model (``core.simulation.simulate``: the LIP
+  of ``params/nao.yaml`` pushed by the same force at the same time; the body's draws do not
+  apply, a pendulum neither): what STA does where the model is exact.
 
 Trials run in parallel, one per worker process (spawned), with a progress bar on stderr.
 
@@ -61,7 +64,7 @@ from ..core.errors import ConfigError
 #: the direction a push pushes the robot in, in the ground plane [deg] (0: +x, the walking
 #: direction; "front" is the project's frontal push, as the demo's (12, 0) N)
 DIRECTIONS_DEG = {"front": 0.0, "back": 180.0, "left": 90.0, "right": -90.0}
-ENGINES = ("graph", "offline")
+ENGINES = ("graph", "offline", "lip")
 #: z of the two-sided 95% interval
 Z_95 = 1.959963984540054
 #: the ROS domains campaign trials use (tests use 40-90); concurrent trials get distinct ones
@@ -178,6 +181,8 @@ class CampaignSpec:
             raise ConfigError("workers", self.workers, "must be in [1, 64]")
         if not self.sta_modes:
             raise ConfigError("sta", self.sta_modes, "at least one mode")
+        if self.engine == "lip" and self.pendulum is not None:
+            raise ConfigError("engine", self.engine, "a pendulum strikes a body: graph or offline")
         if self.pendulum is None:
             if not self.impulses_ns or not all(
                 math.isfinite(v) and 0.0 < v <= 100.0 for v in self.impulses_ns
@@ -520,6 +525,61 @@ def offline_trial(trial: Trial) -> dict[str, Any]:
     return record
 
 
+def lip_trial(trial: Trial) -> dict[str, Any]:
+    """Run a trial on the LIP the controller plans with (core.simulation); its record.
+
+    The push is the same force over the same interval, on the LIP's CoM; the body's draws (mass,
+    CoM offset, friction, noise) have nothing to act on and are kept in the record only.
+
+    Raises:
+        ConfigError: a pendulum trial (a pendulum needs a body).
+
+    """
+    from ..core.simulation import Push, simulate
+    from ..core.sta import StepTimingAdapter
+    from ..robots import load_robot
+
+    if trial.pendulum is not None:
+        raise ConfigError("engine", "lip", "a pendulum strikes a body: use graph or offline")
+    started = time.monotonic()
+    config = load_robot("nao")
+    result = simulate(
+        config,
+        trial.duration_s,
+        (0.1, 0.0),
+        Push(trial.force_n, trial.push_time_s, trial.push_duration_s),
+        StepTimingAdapter(config) if trial.sta else None,
+    )
+    ticks = result.ticks
+    t = [tick["t"] for tick in ticks]
+    candidate = [tick["candidate_next_landing_s"] for tick in ticks]
+    adapted = [tick["adapted_next_landing_s"] for tick in ticks]
+    sides = [tick["support_side"] for tick in ticks]
+    stop: tuple[float | None, str | None] = (None, None)
+    fall: tuple[float | None, str | None] = (None, None)
+    if result.fell:
+        reason = str(result.failure_reason)
+        if reason.startswith("IS-MPC"):
+            stop = (float(result.failure_time_s), reason)
+        else:  # the LIP diverged: its fall
+            fall = (float(result.failure_time_s), reason)
+    record = _record(
+        trial,
+        "lip",
+        outcome=_outcome(stop[0], fall[0], not result.fell),
+        stop=stop,
+        fall=fall,
+        sta=sta_changes(
+            zip(t, candidate, adapted, sides), trial.push_time_s, config.step_duration_s
+        ),
+        phase=push_phase(list(zip(t, candidate, sides)), trial.push_time_s, config),
+        strike={},
+        walked_s=(t[-1] + config.sampling_time_s) if t else 0.0,
+    )
+    record["wall_s"] = round(time.monotonic() - started, 3)
+    return record
+
+
 def _record(
     trial: Trial,
     engine: str,
@@ -697,6 +757,8 @@ def _worker(args: tuple[Trial, str, str, int, bool]) -> dict[str, Any]:
     trial, engine, out_dir, domain_id, keep = args
     if engine == "offline":
         return offline_trial(trial)
+    if engine == "lip":
+        return lip_trial(trial)
     return graph_trial(trial, out_dir, domain_id, keep)
 
 

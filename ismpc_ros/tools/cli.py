@@ -386,10 +386,10 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--seed", type=int, default=0, help="the campaign seed (default 0)")
     cp.add_argument(
         "--engine",
-        choices=("graph", "offline"),
+        choices=("graph", "offline", "lip"),
         default="graph",
         help="graph: the whole node graph per trial (default); offline: run_body_walk in "
-        "one process, the same loop, about 20x cheaper",
+        "one process, the same loop, about 20x cheaper; lip: the controller's LIP, no body",
     )
     cp.add_argument(
         "--workers",
