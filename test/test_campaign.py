@@ -26,6 +26,7 @@ from ismpc_ros.research.campaign import (  # noqa: E402
     format_table,
     graph_parameters,
     largest_withstood,
+    lip_trial,
     merge_reports,
     offline_trial,
     pendulum_fall_time_s,
@@ -128,7 +129,8 @@ def test_bad_campaigns_are_refused():
     for changes in (
         {"robot": "hrp4"},
         {"direction": "up"},
-        {"engine": "lip"},
+        {"engine": "dcm"},
+        {"engine": "lip", "pendulum": (2.0, 0.6), "pendulum_angles_deg": (30.0,)},
         {"trials": 0},
         {"impulses_ns": (-1.0,)},
         {"push_duration_s": 0.0},
@@ -252,6 +254,33 @@ def frontal_trial(sta: bool) -> Trial:
         joint_noise_rad=0.0,
         noise_seed=0,
     )
+
+
+def test_the_lip_engine_runs_the_trials_on_the_controllers_model():
+    """Sect. VII's separation where the model is exact: 1.1 N s forward on the NAO LIP.
+
+    The first four draws of seed 0 (doc/campaign.md: over 20 draws 2/20 without STA, 19/20
+    with): STA recovers all four, without it three stop; the LIP ignores the body's draws.
+    """
+    spec = CampaignSpec(engine="lip", impulses_ns=(1.1,), trials=4, workers=1)
+    report = run_campaign(spec)
+    records = report["records"]
+    assert {r["engine"] for r in records} == {"lip"}
+    with_sta = [r for r in records if r["trial"]["sta"]]
+    without = [r for r in records if not r["trial"]["sta"]]
+    assert [r["outcome"] for r in with_sta] == ["recovered"] * 4
+    assert sorted(r["outcome"] for r in without) == ["controller_stop"] * 3 + ["recovered"]
+    for r in without:
+        if r["outcome"] == "controller_stop":
+            assert "x: infeasible" in r["controller_stop_reason"]
+            assert r["controller_stop_s"] > r["push"]["time_s"]
+    assert all(r["sta"]["steps"] for r in with_sta)  # every recovery re-timed a step
+    # a trial gives the pool's record alone, whatever the body's draws say
+    first = next(r for r in records if r["trial"]["index"] == 0)
+    trial = next(t for t in draw_trials(spec) if t.index == 0)
+    alone = lip_trial(replace(trial, mass_scale=1.05, friction=0.6, joint_noise_rad=0.001))
+    for key in ("outcome", "controller_stop_s", "push", "sta"):
+        assert alone[key] == first[key], key
 
 
 def test_a_frontal_push_fells_the_body_without_sta_and_is_recovered_with_it():
