@@ -68,6 +68,7 @@ class MpcSolution:
         "num_footsteps_in_horizon",
         "build_time_s",
         "solve_time_s",
+        "cpu_time_s",
         "_solutions",
         "_zmp_origin",
         "_footstep_origin",
@@ -87,6 +88,7 @@ class MpcSolution:
         delta_s: float,
         build_time_s: float,
         solve_time_s: float,
+        cpu_time_s: float = 0.0,
     ) -> None:
         self.found = found
         self.status = status
@@ -94,6 +96,8 @@ class MpcSolution:
         self.num_footsteps_in_horizon = num_footsteps_in_horizon
         self.build_time_s = build_time_s
         self.solve_time_s = solve_time_s
+        #: the thread's CPU time over build and solve [s] (wall time less preemption)
+        self.cpu_time_s = cpu_time_s
         self._solutions = solutions
         self._zmp_origin = zmp_origin_m
         self._footstep_origin = footstep_origin_m
@@ -297,12 +301,14 @@ class IsMpc:
         return self._solve_axes(t_s, plan, state)
 
     def _solve_axes(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
+        cpu = time.thread_time()
         started = time.perf_counter()
         px, py, f_in = self.build(t_s, plan, state)
         built = time.perf_counter()
         rx = self._backends[0].solve(px.f, px.a, px.lower, px.upper)
         ry = self._backends[1].solve(py.f, py.a, py.lower, py.upper) if rx.found else rx
         solved = time.perf_counter()
+        cpu = time.thread_time() - cpu
         zmp_origin = (px.zmp_origin_m, py.zmp_origin_m)
         footstep_origin = (px.footstep_origin_m, py.footstep_origin_m)
         if not (rx.found and ry.found):
@@ -318,6 +324,7 @@ class IsMpc:
                 self._delta,
                 built - started,
                 solved - built,
+                cpu,
             )
         return MpcSolution(
             True,
@@ -330,6 +337,7 @@ class IsMpc:
             self._delta,
             built - started,
             solved - built,
+            cpu,
         )
 
     # --- turning -----------------------------------------------------------------------------
@@ -362,6 +370,7 @@ class IsMpc:
             self._delta,
             solution.build_time_s,
             solution.solve_time_s,
+            solution.cpu_time_s,
         )
 
     def build_coupled(
@@ -453,6 +462,7 @@ class IsMpc:
         starts from the previous tick's active rows moved with the horizon (_CoupledStructure.
         guess): the same solution, to the solver's tolerance, in fewer iterations.
         """
+        cpu = time.thread_time()
         started = time.perf_counter()
         problem, f_in = self.build_coupled(t_s, plan, state)
         structure = self._coupled
@@ -463,6 +473,7 @@ class IsMpc:
             problem.f, problem.a, problem.lower, problem.upper, working_set=guess
         )
         solved = time.perf_counter()
+        cpu = time.thread_time() - cpu
         solutions = None
         if result.found:
             structure.remember(t_s, cache.landings)
@@ -485,6 +496,7 @@ class IsMpc:
             self._delta,
             built - started,
             solved - built,
+            cpu,
         )
 
 
@@ -590,6 +602,24 @@ class _CoupledStructure:
         self._codes = np.zeros(m + 1, dtype=np.int32)  # the last one: an inactive sentinel
         self._moves: dict[tuple[int, int, int], np.ndarray] = {}
         self._guess = np.zeros(m, dtype=np.int32)
+        self._weight_columns: dict[int, list[list[float]]] = {}
+        self.zero_velocities = np.zeros(2 * c)
+
+    def weight_columns(self, k: int) -> list[list[float]]:
+        """Per ramp i < k, the weights' columns of _TurningData.ramps (memoized per k)."""
+        columns = self._weight_columns.get(k)
+        if columns is None:
+            cap = self._cap
+            columns = []
+            for i in range(k):
+                row = [0.0] * cap
+                if 0 <= i - 2 < cap:
+                    row[i - 2] = 1.0
+                if 0 <= i - 1 < cap:
+                    row[i - 1] = -1.0
+                columns.append(row)
+            self._weight_columns[k] = columns
+        return columns
 
     def set_kinematics(self, values: np.ndarray) -> None:
         """Write the kinematic block's entries (in the order of kin_entries)."""
@@ -657,39 +687,39 @@ class _TurningData:
     """What the coupled QP needs of a turning plan beyond _PlanCache (built once per plan)."""
 
     def __init__(self, plan: FootstepPlan, cache: _PlanCache, mpc: IsMpc) -> None:
+        # built at every landing of a turning walk: small Python lists, one array each
         c, cap = mpc._c, mpc._capacity
-        cfg = mpc.config
+        structure = mpc._coupled
         yaws = plan.yaws_rad.tolist()
-        cos = [math.cos(y) for y in yaws]
-        sin = [math.sin(y) for y in yaws]
         k = cache.sigma_block.shape[1]  # ramps 0..k-1, from footstep row i to row i + 1
+        used = yaws[: max(k, cap) + 1]  # the rows the ramps and the kinematic rows read
+        cos = [math.cos(y) for y in used]
+        sin = [math.sin(y) for y in used]
         # the rows of _CoupledStructure.rows at a sample: first + sum_i sigma_i ramps_i (see
         # build_coupled); the center columns: sigma_0 (x^0 - x^{-1}), the rest set per tick;
         # the weights' columns: W'_j = sigma_{j+2} - sigma_{j+1} (ramps beyond k are 0)
-        ramps = []
+        weights = structure.weight_columns(k)
+        flat: list[float] = []
         for i in range(k):
             dc, ds = cos[i + 1] - cos[i], sin[i + 1] - sin[i]
-            weights = [0.0] * cap
-            if 0 <= i - 2 < cap:
-                weights[i - 2] = 1.0
-            if 0 <= i - 1 < cap:
-                weights[i - 1] = -1.0
-            ramps.append([dc, ds, -ds, dc, 0.0, 0.0, *weights])
-        ramps[0][4:6] = cache.increments[0]
-        self.ramps = np.array(ramps).reshape(k, 6 + cap)
+            flat += (dc, ds, -ds, dc, 0.0, 0.0)
+            flat += weights[i]
+        flat[4], flat[5] = cache.increments[0]
+        self.ramps = np.array(flat).reshape(k, 6 + cap)
         self.first = np.array([cos[0], sin[0], -sin[0], cos[0], 0.0, 0.0] + [0.0] * cap)
         # kinematic rows: footstep j (variable j - 1) in the frame of footstep j - 1 (row j)
-        prev = [min(j, len(yaws) - 1) for j in range(1, cap + 1)]
-        values = []
-        for j, r in enumerate(prev):
+        last = len(yaws) - 1
+        values: list[float] = []
+        for j in range(cap):
+            r = min(j + 1, last)
             cp, sp = cos[r], sin[r]
-            values += [cp, sp, -sp, cp]
+            values += (cp, sp, -sp, cp)
             if j:
-                values += [-cp, -sp, sp, -cp]
+                values += (-cp, -sp, sp, -cp)
         self.kin_values = np.array(values)
-        mpc._coupled.set_kinematics(self.kin_values)  # refreshed when another plan's are in A
+        structure.set_kinematics(self.kin_values)  # refreshed when another plan's are in A
         hkx, hky = mpc._half_kin[0, 0], mpc._half_kin[1, 0]
-        ell = cfg.foot_separation_m
+        ell = mpc.config.foot_separation_m
         num_ramps = len(cache.landings)
         take = min(num_ramps - 1, cap)
         nominal_y = [s * ell for s in plan.sides[2 : 2 + take].tolist()] + [0.0] * (cap - take)
@@ -698,13 +728,14 @@ class _TurningData:
         standing = num_ramps - 2
         if cache.num_steps < num_ramps - 1 and standing < cap:
             dx, dy = cache.increments[standing + 1]
-            cp, sp = cos[prev[standing]], sin[prev[standing]]
+            r = min(standing + 1, last)
+            cp, sp = cos[r], sin[r]
             lower[standing] = upper[standing] = cp * dx + sp * dy
             lower[cap + standing] = upper[cap + standing] = cp * dy - sp * dx
-        self._kin_bounds = (lower, upper)
+        self._kin_bounds = np.array([lower, upper])
         self._kin_by_f_in: dict[int, np.ndarray] = {}
         self._cap = cap
-        self.f = np.concatenate([np.zeros(2 * c), cache.f[0][c:], cache.f[1][c:]])
+        self.f = np.concatenate((structure.zero_velocities, cache.f[0][c:], cache.f[1][c:]))
 
     def kinematic_bounds(self, f_in: int) -> np.ndarray:
         """Lower (row 0) and upper (row 1) bounds of the kinematic rows with F = f_in.
@@ -714,12 +745,10 @@ class _TurningData:
         bounds = self._kin_by_f_in.get(f_in)
         if bounds is None:
             cap = self._cap
-            lower, upper = (list(b) for b in self._kin_bounds)
-            for first in range(f_in, cap):
-                for row in (first, cap + first):
-                    lower[row] = -INFINITE_BOUND
-                    upper[row] = INFINITE_BOUND
-            bounds = self._kin_by_f_in[f_in] = np.array([lower, upper])
+            bounds = self._kin_by_f_in[f_in] = self._kin_bounds.copy()
+            for first in (f_in, cap + f_in):
+                bounds[0, first : first - f_in + cap] = -INFINITE_BOUND
+                bounds[1, first : first - f_in + cap] = INFINITE_BOUND
         return bounds
 
 
