@@ -39,13 +39,14 @@ def _stats_us(samples_s: list[float]) -> dict[str, float]:
 def turning_walks(config: RobotConfig) -> dict[str, tuple[tuple[float, float], float]]:
     """The bench's turning walks: name -> (velocity (vx, vy) in the base frame [m/s], omega).
 
-    Turning in place at the per-step rotation limit, and a circle of 1 m radius at 0.1 m/s
-    (omega = v / r = 0.1 rad/s): every window then holds footsteps of different yaws, so every
-    tick solves the coupled QP (ismpc.py).
+    Turning in place at the per-step rotation limit, and circles of 1 m and 1/3 m radius at
+    0.1 m/s (omega = v / r = 0.1 and 0.3 rad/s): every window then holds footsteps of different
+    yaws, so every tick solves the coupled QP (ismpc.py).
     """
     return {
         "turn in place": ((0.0, 0.0), config.max_step_yaw_rad / config.step_duration_s),
         "circle r = 1 m": ((0.1, 0.0), 0.1),
+        "circle r = 0.33 m": ((0.1, 0.0), 0.3),
     }
 
 
@@ -57,7 +58,11 @@ def bench_ismpc(
     yaw_rate_rad_s: float = 0.0,
     walk: str = "forward",
 ) -> dict[str, Any]:
-    """Per-tick build and solve cost of IS-MPC (both axes) over a walk (default: forward)."""
+    """Per-tick build and solve cost of IS-MPC (both axes) over a walk (default: forward).
+
+    Wall times, and the thread's CPU time of build and solve together ("cpu"): on a loaded
+    machine the wall p99 measures the preemption, the CPU p99 the work.
+    """
 
     def new_loop() -> ClosedLoop:
         return ClosedLoop(config, velocity_mps, backend=backend, yaw_rate_rad_s=yaw_rate_rad_s)
@@ -66,12 +71,16 @@ def bench_ismpc(
     build: list[float] = []
     solve: list[float] = []
     total: list[float] = []
+    cpu: list[float] = []
     failures = 0
     for _ in range(num_ticks):
         record = loop.step()
         build.append(record["qp_build_time_s"])
         solve.append(record["qp_solve_time_s"])
         total.append(record["qp_build_time_s"] + record["qp_solve_time_s"])
+        solution = loop.last_solution
+        if solution is not None:
+            cpu.append(solution.cpu_time_s)
         if "fell" in record:
             failures += 1
             loop = new_loop()
@@ -83,6 +92,7 @@ def bench_ismpc(
         "build": _stats_us(build),
         "solve": _stats_us(solve),
         "total": _stats_us(total),
+        "cpu": _stats_us(cpu) if cpu else None,
     }
 
 
@@ -163,7 +173,9 @@ def run_bench(
     for robot in robots or known_robots():
         config = load_robot(robot)
         rows = [bench_ismpc(config, name, ticks) for name in names]
-        turning = [
+        # the turning walks beside a forward walk measured just before them, so that their
+        # ratios to it compare figures of the same minute on a machine whose load changes
+        turning = [bench_ismpc(config, config.qp_backend, ticks)] + [
             bench_ismpc(config, config.qp_backend, ticks, velocity, yaw_rate, walk)
             for walk, (velocity, yaw_rate) in turning_walks(config).items()
         ]
@@ -210,19 +222,38 @@ def format_report(report: dict[str, Any]) -> str:
                 f"{row['total']['median_us']:>9.1f}us{row['total']['p99_us']:>9.1f}us"
                 f"{ratio:>7.1f}x" + (f"  ({row['failures']} failures)" if row["failures"] else "")
             )
-        for row in entry.get("turning_rows", []):
-            ratio = row["total"]["median_us"] / base["total"]["median_us"]
+        walks = entry.get("turning_rows", [])
+        if walks:
             lines.append(
-                f"  {row['walk'] + ':':<16}"
-                f"{row['build']['median_us']:>9.1f}us{row['build']['p99_us']:>9.1f}us"
-                f"{row['solve']['median_us']:>9.1f}us{row['solve']['p99_us']:>9.1f}us"
+                f"  {'walk':<20}{'build med':>11}{'solve med':>11}{'total med':>11}"
+                f"{'total p99':>11}{'cpu med':>11}{'cpu p99':>11}{'ratio':>8}{'p99 x':>8}"
+                f"{'cpu p99 x':>10}"
+            )
+            straight = walks[0]
+        for row in walks:
+            ratio = row["total"]["median_us"] / straight["total"]["median_us"]
+            ratio_p99 = row["total"]["p99_us"] / straight["total"]["p99_us"]
+            cpu, cpu_straight = row.get("cpu"), straight.get("cpu")
+            cpu_text = (
+                f"{cpu['median_us']:>9.1f}us{cpu['p99_us']:>9.1f}us" if cpu else f"{'-':>22}"
+            )
+            cpu_ratio = (
+                f"{cpu['p99_us'] / cpu_straight['p99_us']:>9.2f}x"
+                if cpu and cpu_straight
+                else f"{'-':>10}"
+            )
+            lines.append(
+                f"  {row['walk']:<20}"
+                f"{row['build']['median_us']:>9.1f}us{row['solve']['median_us']:>9.1f}us"
                 f"{row['total']['median_us']:>9.1f}us{row['total']['p99_us']:>9.1f}us"
-                f"{ratio:>7.1f}x" + (f"  ({row['failures']} failures)" if row["failures"] else "")
+                f"{cpu_text}{ratio:>7.2f}x{ratio_p99:>7.2f}x{cpu_ratio}"
+                + (f"  ({row['failures']} failures)" if row["failures"] else "")
             )
         lines.append(
-            f"  ({base['ticks']} receding-horizon ticks per row; ratio = total median "
-            f"over the package backend's forward walk; * = package backend; the turning "
-            f"walks run the package backend)"
+            f"  ({base['ticks']} receding-horizon ticks per row; backends: ratio = total median "
+            f"over the package backend's forward walk, * = package backend; walks: the package "
+            f"backend, wall build, solve and total, the thread's CPU time of the tick (cpu), "
+            f"ratio, p99 x and cpu p99 x over the forward walk measured just before them)"
         )
         lines.append("")
     for robot, entry in report.get("sta", {}).items():
