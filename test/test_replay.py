@@ -84,7 +84,11 @@ def test_logs_hold_the_inputs_and_the_outputs_to_compare(tmp_path):
     assert len(inputs["states"]) == 120
     assert len(inputs["wrenches"]) == 2
     assert len(inputs["recorded"]["/reference"]) == 120
-    assert inputs["settings"] == {"ismpc_ros.robot": "nao", "ismpc_ros.sta_enabled": "true"}
+    assert inputs["settings"] == {
+        "ismpc_ros.robot": "nao",
+        "ismpc_ros.sta_enabled": "true",
+        "ismpc_ros.plant": "lip",
+    }
 
 
 def test_the_reference_bags_of_rosbag2_are_read_and_rejected_clearly(tmp_path):

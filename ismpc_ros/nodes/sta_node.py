@@ -194,18 +194,29 @@ class StaNode(ChainNode):
             self.inputs.drop_before(self.last_cycle_ns)
 
     def _state(self, t: float, got: dict, plan) -> np.ndarray | None:
-        """The LIP state of t_k: measured, else the gait generator's prediction, else None."""
+        """The LIP state of t_k: measured, else the gait generator's prediction, else None.
+
+        The ZMP is a state the controller integrates, not a measurement: the gait generator's
+        reference of t_{k-1} gives its value at t_k; before it (cycle 0) the centre of the
+        ZMP region at t_k. QP-STA's first-interval margin reads it (core/sta.py).
+        """
+        reference = got["reference"]
+        if reference is not None:
+            zmp = np.asarray(reference.joint("zmp", "next"), dtype=float)[:2]
+        else:
+            zmp = plan.sliding_region_center(t)
+        if not np.all(np.isfinite(zmp)):
+            zmp = plan.sliding_region_center(t)
         try:
             _, com, com_velocity = cdr_to_com_state(got["state"])
             check_com_state(self.config, com, com_velocity, plan.positions_in_world[1])
         except IsmpcError as exc:
             self.health.reject(t, "com_state", exc)
-            reference = got["reference"]
             if reference is None:
                 return None
             com = reference.joint("com", "next")
             com_velocity = reference.velocities_next[0]
-        return np.array([[com[0], com_velocity[0], 0.0], [com[1], com_velocity[1], 0.0]])
+        return np.array([[com[0], com_velocity[0], zmp[0]], [com[1], com_velocity[1], zmp[1]]])
 
     def publish_adapted(self, t: float, data: bytes) -> None:
         """adapted_timing of t_k; the cycle is over."""
