@@ -283,6 +283,35 @@ def test_the_lip_engine_runs_the_trials_on_the_controllers_model():
         assert alone[key] == first[key], key
 
 
+def _phases(records):
+    """{draw: {sta: phase_in_step}} of a campaign's records."""
+    out: dict[int, dict[bool, float]] = {}
+    for r in records:
+        out.setdefault(r["trial"]["draw"], {})[r["trial"]["sta"]] = r["push"]["phase_in_step"]
+    return out
+
+
+def test_phase_paired_trials_meet_the_same_phase_of_their_own_gait():
+    """STA's gait drifts before any push; paired trials push at the drawn phase of each gait."""
+    spec = CampaignSpec(engine="lip", impulses_ns=(0.3,), trials=4, workers=1)
+    drifted = _phases(run_campaign(spec)["records"])
+    paired_report = run_campaign(replace(spec, phase_paired=True))
+    paired = _phases(paired_report["records"])
+    assert max(abs(p[True] - p[False]) for p in drifted.values()) > 0.1
+    assert max(abs(p[True] - p[False]) for p in paired.values()) < 0.07
+    for r in paired_report["records"]:
+        trial = r["trial"]
+        assert trial["phase_paired"]
+        assert trial["window_start_s"] <= trial["push_time_s"] < trial["window_start_s"] + 1.2
+        assert r["outcome"] == "recovered"  # a small push: the machinery, not the outcome
+    with pytest.raises(ConfigError):
+        CampaignSpec(phase_paired=True, pendulum=(2.0, 0.6), pendulum_angles_deg=(30.0,))
+    # on the body (the probe is the offline loop, whose records the graph's equal)
+    body = replace(spec, engine="offline", trials=1, workers=1, phase_paired=True)
+    on_body = _phases(run_campaign(body)["records"])[0]
+    assert abs(on_body[True] - on_body[False]) < 0.07, on_body
+
+
 def test_a_frontal_push_fells_the_body_without_sta_and_is_recovered_with_it():
     without = offline_trial(frontal_trial(sta=False))
     assert without["outcome"] == "controller_stop"

@@ -52,7 +52,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -148,6 +148,8 @@ class CampaignSpec:
         keep_bags: keep each graph trial's bag and logs (otherwise only those of trials that
             could not run: outcome error).
         out_dir: where graph trials write their bags and logs.
+        phase_paired: each trial pushes at its drawn phase of its own gait (see
+            ``aligned_trial``), not at the drawn time: both modes meet the same phase.
 
     """
 
@@ -167,6 +169,7 @@ class CampaignSpec:
     model_errors: ModelErrorRanges = field(default_factory=ModelErrorRanges)
     keep_bags: bool = False
     out_dir: str = "out/campaign"
+    phase_paired: bool = False
 
     def __post_init__(self) -> None:
         if self.robot != "nao":
@@ -181,6 +184,8 @@ class CampaignSpec:
             raise ConfigError("workers", self.workers, "must be in [1, 64]")
         if not self.sta_modes:
             raise ConfigError("sta", self.sta_modes, "at least one mode")
+        if self.phase_paired and self.pendulum is not None:
+            raise ConfigError("phase_paired", True, "force pushes only (a pendulum is released)")
         if self.engine == "lip" and self.pendulum is not None:
             raise ConfigError("engine", self.engine, "a pendulum strikes a body: graph or offline")
         if self.pendulum is None:
@@ -238,6 +243,9 @@ class Trial:
         orientation_noise_rad: IMU orientation noise std.
         joint_noise_rad: joint encoder noise std.
         noise_seed: the body's noise seed.
+        phase_paired: push_time_s is the drawn phase of the trial's own gait cycle from
+            window_start_s (set by ``aligned_trial``), not window_start_s + phase x 1 s.
+        window_start_s: where the push window starts [s].
 
     """
 
@@ -260,6 +268,8 @@ class Trial:
     orientation_noise_rad: float
     joint_noise_rad: float
     noise_seed: int
+    phase_paired: bool = False
+    window_start_s: float = 2.5
 
     @property
     def direction_xy(self) -> tuple[float, float]:
@@ -341,9 +351,68 @@ def draw_trials(spec: CampaignSpec, step_duration_s: float = 0.5) -> list[Trial]
                         pendulum=pendulum,
                         duration_s=round(duration, 9),
                         **drawn,
+                        phase_paired=spec.phase_paired,
+                        window_start_s=spec.window_start_s,
                     )
                 )
     return trials
+
+
+def support_switches(trial: Trial, engine: str) -> list[float]:
+    """When the trial's walk changes support, unpushed, up to two cycles past its window [s].
+
+    The engine's own walk (the LIP for ``lip``, the offline body loop otherwise: the graph's
+    records equal its own), with the trial's body and noise: deterministic, so the pushed walk
+    is the same walk up to its push.
+    """
+    duration = trial.window_start_s + 2.0
+    if engine == "lip":
+        from ..core.simulation import simulate
+        from ..core.sta import StepTimingAdapter
+        from ..robots import load_robot
+
+        config = load_robot("nao")
+        adapter = StepTimingAdapter(config) if trial.sta else None
+        ticks = simulate(config, duration, (0.1, 0.0), None, adapter).ticks
+        times = [tick["t"] for tick in ticks]
+        sides = [tick["support_side"] for tick in ticks]
+    else:
+        from ..robots.nao.body import nao_body_constants
+        from ..sim.body_loop import BodyWalkSettings, run_body_walk
+
+        series = run_body_walk(
+            BodyWalkSettings(
+                duration_s=duration,
+                sta=trial.sta,
+                push_point_m=nao_body_constants().torso_box_center_m,
+                options=body_options(trial),
+                state_source="estimator",
+            )
+        )["series"]
+        times = [float(t) for t in series["t"]]
+        sides = [int(v) for v in series["support_side"]]
+    return [t for t, before, after in zip(times[1:], sides, sides[1:]) if before != after]
+
+
+def aligned_trial(trial: Trial, engine: str) -> Trial:
+    """The trial pushed at its drawn phase of its own gait (phase_paired), else as drawn.
+
+    The cycle is the two steps from the first support change at or after the window start:
+    push time = t0 + phase (t2 - t0). With STA the gait drifts before any push (STA answers the
+    body's model errors and noise too), so the same drawn time meets a different phase in the
+    two modes; this meets the same one.
+
+    Raises:
+        ConfigError: the unpushed walk stopped or changed support too few times.
+
+    """
+    if not trial.phase_paired:
+        return trial
+    switches = [t for t in support_switches(trial, engine) if t >= trial.window_start_s - 1e-9]
+    if len(switches) < 3:
+        raise ConfigError("phase_paired", switches, "the unpushed walk has no full cycle")
+    start, end = switches[0], switches[2]
+    return replace(trial, push_time_s=round(start + trial.phase_in_cycle * (end - start), 9))
 
 
 # ------------------------------------------------------------------------ reading a trial
@@ -462,6 +531,7 @@ def offline_trial(trial: Trial) -> dict[str, Any]:
     from ..sim.mujoco_body import Pendulum
 
     started = time.monotonic()
+    trial = aligned_trial(trial, "offline")
     config = load_robot("nao")
     push = None
     pendulum = None
@@ -542,6 +612,7 @@ def lip_trial(trial: Trial) -> dict[str, Any]:
     if trial.pendulum is not None:
         raise ConfigError("engine", "lip", "a pendulum strikes a body: use graph or offline")
     started = time.monotonic()
+    trial = aligned_trial(trial, "lip")
     config = load_robot("nao")
     result = simulate(
         config,
@@ -672,6 +743,7 @@ def graph_trial(trial: Trial, out_dir: str | Path, domain_id: int, keep: bool) -
     from ..tools.graph import GraphRun, analyze_bag, run_graph
 
     started = time.monotonic()
+    trial = aligned_trial(trial, "graph")
     config = load_robot("nao")
     out = Path(out_dir) / f"trial_{trial.index:04d}"
     pendulum = None

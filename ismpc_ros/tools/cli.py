@@ -383,6 +383,12 @@ def _parser() -> argparse.ArgumentParser:
         help=f"how long a force push lasts [s] (default {CAMPAIGN_PUSH_DURATION_S:g})",
     )
     cp.add_argument("--sta", choices=("on", "off", "both"), default="both")
+    cp.add_argument(
+        "--phase-paired",
+        action="store_true",
+        help="push each trial at its drawn phase of its own gait cycle (found from the same "
+        "walk unpushed), not at the drawn time: both modes meet the same phase",
+    )
     cp.add_argument("--seed", type=int, default=0, help="the campaign seed (default 0)")
     cp.add_argument(
         "--engine",
@@ -959,6 +965,7 @@ def _campaign(args: argparse.Namespace) -> int:
         model_errors=NO_MODEL_ERRORS if args.no_model_errors else ModelErrorRanges(),
         keep_bags=args.keep_bags,
         out_dir=str(output_directory(args.out)),
+        phase_paired=args.phase_paired,
     )
     json_out = output_file("json", args.json)
     report = run_campaign(spec)
