@@ -9,7 +9,9 @@ as lip_plant_node does: CYCLE_QOS, stamp t_k, CoM position with z = com_height_m
   the subclass's: the simulator's ground truth, or leg odometry from the robot's sensors)
   measured from the body's support sole and placed where the plan had that sole over
   [t_{k-1}, t_k): the side is ``adapted_timing`` of t_{k-1} (its footstep j = 0), the position
-  the ``reference`` of t_{k-1} (its sole at t_{k-1});
+  the ``reference`` of t_{k-1} (its sole at t_{k-1}); once the walk turns (a reference with
+  a sole yaw not 0; ``anchor_yaw``) also turned about the support sole so that the sole has
+  the yaw that reference gives it, when the measurement has sole yaws (the ground truth);
 - blended by a LIP observer (``observer_gain``, 0.3) into the LIP's prediction of t_k from the
   controller's state of t_{k-1} (the reference's CoM and ZMP at t_{k-1}) under its ZMP
   velocity over [t_{k-1}, t_k).
@@ -134,6 +136,15 @@ class AnchoredStateNode(ChainNode, ABC):
                 "measure the CoM from the support sole, placed where the plan has it",
             )
         )
+        anchor_yaw = bool(
+            declare_parameter(
+                self,
+                "anchor_yaw",
+                True,
+                "with anchor_on_support, once the plan turns (a reference with a sole yaw not "
+                "0), also turn the measurement so that the support sole has its planned yaw",
+            )
+        )
         watchdog_periods = declare_watchdog_periods(self, measured_input)
         clock = "measurements"
         self.min_subscribers = 0
@@ -177,6 +188,8 @@ class AnchoredStateNode(ChainNode, ABC):
         #: START_SETTLE_S of them: discovery completes on their side too)
         self.listened_ticks = 0
         self.estimator = GroundTruthState(self.config, observer, anchor_on_support=anchor)
+        #: anchor_yaw asked: the estimator's anchor_yaw goes on once a reference turns
+        self.yaw_anchoring = anchor and anchor_yaw
         self.variance = EstimateVariance(observer, self.config.eta, self.config.sampling_time_s)
         self.delta_ns = seconds_to_ns(self.config.sampling_time_s)
         self.next_ns = 0
@@ -354,7 +367,10 @@ class AnchoredStateNode(ChainNode, ABC):
                 estimator.predict(state, sample.velocities_now[_ZMP, :2], sample.delta_s)
                 side = int(self.decoder.decode(plan).sides[1])
                 sole = sample.positions_now[_L_SOLE if side == LEFT else _R_SOLE]
-                estimator.set_support(side, sole[:2])
+                yaws = sample.sole_yaws_rad
+                if self.yaw_anchoring and yaws is not None and bool(np.any(yaws != 0.0)):
+                    estimator.anchor_yaw = True  # the walk turns (a straight one: never)
+                estimator.set_support(side, sole[:2], sample.sole_yaws(0))
             if measure:
                 measured = self.measurement(ros_ns)
                 estimate = estimator.estimate(measured)
@@ -384,6 +400,7 @@ class AnchoredStateNode(ChainNode, ABC):
             values = {
                 "state_source": f"{self.source_label}, "
                 + ("support-anchored, " if estimator.anchor_on_support else "")
+                + ("yaw-anchored, " if estimator.anchor_yaw else "")
                 + f"LIP observer {estimator.observer.config.position_gain:g}",
                 "innovation_mm": round(float(np.linalg.norm(innovation[:, 0])) * 1e3, 3),
                 "anchor_offset_mm": 0.0

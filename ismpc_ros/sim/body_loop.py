@@ -85,7 +85,8 @@ class BodyWalkSettings:
             odometry's sole yaw against the plan's; the feet slip in yaw while turning, and
             a heading error of a few degrees moves the CoM relative to the feet by
             millimetres). None: on when the walk turns (yaw_rate_rad_s not 0), off for a
-            straight walk (as the graph's ground_truth_state_node measures it).
+            straight walk. GroundTruthState does it (``aligned``), as for the graph's
+            ground_truth_state_node, which turns it on once a reference has a sole yaw.
 
     """
 
@@ -236,33 +237,21 @@ def _turn(angle_rad: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def yaw_aligned(truth: GroundTruth, side: int | None, offset_rad: float) -> GroundTruth:
-    """The measurement turned by offset_rad about the sole of ``side`` (None: unchanged).
-
-    The CoM position about that sole and the CoM velocity; the soles stay where they are,
-    so GroundTruthState.anchored then places the CoM where the plan has it relative to the
-    support sole in position and yaw.
-    """
-    if side is None or offset_rad == 0.0:
-        return truth
-    turn = _turn(offset_rad)
-    sole = np.asarray(truth.sole_xy(side), dtype=float)[:2]
-    com = np.array(truth.com_position_m, dtype=float)
-    velocity = np.array(truth.com_velocity_mps, dtype=float)
-    com[:2] = sole + turn @ (com[:2] - sole)
-    velocity[:2] = turn @ velocity[:2]
-    return GroundTruth(com, velocity, truth.left_sole_xy_m, truth.right_sole_xy_m)
-
-
 def body_sole_yaw(body: MujocoBody, side: int) -> float:
     """The yaw of the body's sole of a side (core.footsteps.LEFT or RIGHT), world [rad]."""
     return _yaw(body.sole_pose(0 if side == LEFT else 1)[1])
 
 
 def body_ground_truth(body: MujocoBody) -> GroundTruth:
-    """The body's ground truth now: CoM, its velocity and the sole origins (world)."""
+    """The body's ground truth now: CoM, its velocity, the sole origins and yaws (world)."""
     com, velocity = body.com()
-    return GroundTruth(com, velocity, body.sole_pose(0)[0][:2], body.sole_pose(1)[0][:2])
+    return GroundTruth(
+        com,
+        velocity,
+        body.sole_pose(0)[0][:2],
+        body.sole_pose(1)[0][:2],
+        (body_sole_yaw(body, LEFT), body_sole_yaw(body, RIGHT)),
+    )
 
 
 def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") -> dict[str, Any]:
@@ -285,11 +274,16 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
         yaw_rate_rad_s=s.yaw_rate_rad_s,
     )
     bridge = NaoBridge(body_bridge_settings(s))
+    # the measurement turned so the support sole has its planned yaw (GroundTruthState)
+    anchor_yaw = s.anchor_on_support and (
+        s.yaw_rate_rad_s != 0.0 if s.anchor_yaw is None else s.anchor_yaw
+    )
     estimator = GroundTruthState(
         config,
         s.observer or ObserverConfig(1.0, 1.0),
         loop.state,
         anchor_on_support=s.anchor_on_support,
+        anchor_yaw=anchor_yaw,
     )
     pendulum = s.pendulum
     t0 = s.settle_s
@@ -340,10 +334,6 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
     }
     commands: dict[str, list] = {k: [] for k in ("t", "com_error", "joint_error")}
     predicted = loop.state[:, 0].copy()
-    planned_yaws = dict(loop.gait.foot_yaws)
-    anchor_yaw = s.anchor_on_support and (
-        s.yaw_rate_rad_s != 0.0 if s.anchor_yaw is None else s.anchor_yaw
-    )
     failure = None
     com_ref_height = z_c + s.bridge.com_height_offset_m
     for k in range(int(round(s.duration_s / delta))):
@@ -364,32 +354,25 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
                 measured.com_velocity_mps[:2] - heading @ truth.com_velocity_mps[:2]
             )
             truth = measured
-        if anchor_yaw:  # the measurement turned so the support sole has its planned yaw
-            frame_side = estimator.support_side if odometry is None else odometry.anchor_side
-            if frame_side is not None:
-                measured_yaw = (
-                    body_sole_yaw(body, frame_side) if odometry is None else odometry.anchor_yaw
-                )
-                truth = yaw_aligned(
-                    truth, estimator.support_side, planned_yaws[frame_side] - measured_yaw
-                )
+            if odometry.anchor_side is not None:  # the odometry frame's heading: its anchor's
+                truth = replace(truth, heading=(odometry.anchor_side, odometry.anchor_yaw))
         com = estimator.anchored(truth)
-        com_velocity = np.asarray(truth.com_velocity_mps)
+        com_velocity = np.asarray(estimator.aligned(truth).com_velocity_mps)
         if s.feedback:  # the LIP's prediction of t_k corrected by the measurement
             estimator.set_prediction(loop.state)
             loop.state = estimator.estimate(truth)
         measured_state = loop.state.copy()
-        planned_yaws = dict(loop.gait.foot_yaws)  # t_k's: the plan of the next measurement
         record = loop.step()
         if "fell" in record:
             failure = f"controller: {record['fell']} at t = {t_k:.2f} s"
             break
         left_now, right_now = feet_in_world(record)
         side = int(record["support_side"])
-        estimator.set_support(side, left_now if side == LEFT else right_now)
+        yaws_now, yaws_next, yaw_rates = reference_yaws(record, loop)
+        # the plan of the next measurement: the support sole of t_k, as the reference has it
+        estimator.set_support(side, left_now if side == LEFT else right_now, yaws_now)
         after = dict(record, swing_foot=loop.swing.position.tolist())
         left_next, right_next = feet_in_world(after)
-        yaws_now, yaws_next, yaw_rates = reference_yaws(record, loop)
         # the tables the gait generator publishes: the state of t_k, the prediction of
         # t_{k+1}, the feet at both and the swing velocity of t_{k+1}
         velocity = {LEFT: np.zeros(3), RIGHT: np.zeros(3)}
@@ -454,12 +437,7 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
         )
         for command in bridge.due_commands((k + 1) * delta_ns - 1, wall_time_s=0.0):
             body.step_to(t0 + max(command.t_ns * 1e-9 - s.command_lead_s, t_k))
-            truth = body_ground_truth(body)
-            if anchor_yaw and estimator.support_side is not None:
-                side = estimator.support_side
-                body_yaw = body_sole_yaw(body, side)
-                truth = yaw_aligned(truth, side, planned_yaws[side] - body_yaw)
-            measured = estimator.anchored(truth)
+            measured = estimator.anchored(body_ground_truth(body))
             target = command.targets[0]
             commands["t"].append(command.t_ns * 1e-9)
             commands["com_error"].append(np.hypot(*(measured[:2] - target[:2])))
