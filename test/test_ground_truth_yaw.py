@@ -11,6 +11,7 @@ loop, cycle by cycle (domain 9, localhost: no other test uses it).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -35,7 +36,9 @@ def nao_state(anchor_yaw: bool, planned_yaws: tuple[float, float] | None) -> Gro
     return estimator
 
 
-def truth(sole_yaws: tuple[float, float] | None, heading=None) -> GroundTruth:
+def truth(
+    sole_yaws: tuple[float, float] | None, heading: tuple[int, float] | None = None
+) -> GroundTruth:
     """The body's ground truth: the CoM at OFFSET from the left sole, 0.26 m high."""
     com = np.array([*(BODY_SOLE + OFFSET), 0.26])
     return GroundTruth(
@@ -53,7 +56,7 @@ def truth(sole_yaws: tuple[float, float] | None, heading=None) -> GroundTruth:
     ],
 )
 def test_the_measurement_turns_about_the_support_sole_by_the_plans_yaw_less_the_bodys(
-    measured, planned, cos, sin
+    measured: float, planned: float, cos: float, sin: float
 ):
     estimator = nao_state(True, (planned, 9.0))  # the right sole's yaw is not read
     got = estimator.anchored(truth((measured, -1.0)))
@@ -166,7 +169,7 @@ def test_the_node_measures_what_the_offline_loop_measures():
     np.testing.assert_allclose(graph.estimate(from_node), loop.estimate(offline), atol=1e-12)
 
 
-def _yaw_of_quaternion(q) -> float:
+def _yaw_of_quaternion(q: Any) -> float:
     """The yaw of a geometry_msgs quaternion, through its rotation matrix (as the body loop)."""
     from ismpc_ros.sim.body_loop import _yaw
 
@@ -231,7 +234,7 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
     assert "yaw-anchored" in state_node["state_source"]
     assert state_node["rejected_states"] == "0"
 
-    def stamp(message) -> int:
+    def stamp(message: Any) -> int:
         return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
 
     states, coms, soles, references, plans = {}, {}, {}, {}, {}
@@ -298,7 +301,7 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
     offline = []
     original = ground_truth_state.GroundTruthState.estimate
 
-    def recording(self, measurement):
+    def recording(self: GroundTruthState, measurement: GroundTruth) -> np.ndarray:
         state = original(self, measurement)
         offline.append(state[:, :2].copy())
         return state
