@@ -208,6 +208,34 @@ def test_under_sim_time_before_the_first_clock_sim_references_are_taken(bridge):
     assert bridge.bridge.latest_reference_end_ns == DELTA_NS
 
 
+@pytest.mark.parametrize("bridge", [["-p", "use_sim_time:=true"]], indirect=True)
+def test_an_instant_offered_again_resends_its_command_once(bridge):
+    """A lock-step body offers its instant anew: that instant's command goes again.
+
+    The command may not be the last one sent (one ahead of the clock followed it): the resend
+    neither upsets the list of recent commands it walks nor adds the command to it again.
+    """
+    from dataclasses import replace
+
+    from rosgraph_msgs.msg import Clock
+
+    bridge.on_reference(reference(0))
+    first = sent(bridge, "/joint_commands")
+    assert len(first) == 1 and bridge.recent
+    command = bridge.recent[-1]
+    period = bridge.bridge.period_ns
+    bridge.recent.clear()
+    bridge.recent.extend([replace(command, t_ns=period), replace(command, t_ns=2 * period)])
+    bridge.last_clock_ns = period
+    tick = Clock()
+    tick.clock.sec, tick.clock.nanosec = divmod(period, 10**9)
+    bridge.on_clock(tick)  # raised "deque mutated during iteration" before
+    again = [time_to_ns(c.header.stamp) for c in sent(bridge, "/joint_commands")]
+    assert period in again  # resent (the bridge's own command of that instant may follow)
+    resent = [c for c in bridge.recent if c.t_ns == period]
+    assert len({id(c) for c in resent}) == len(resent)  # no command listed twice
+
+
 def test_the_wall_clock_refuses_what_is_off_by_more_than_the_bound(bridge):
     """max_reference_clock_offset_s (60 s): 59 s off is the same clock, 61 s off is another."""
     clock = SetClock(WALL_NS)

@@ -94,6 +94,7 @@ NODE_PARAMETERS = frozenset(
         # ground_truth_state_node
         "observer_gain",
         "anchor_on_support",
+        "anchor_yaw",
     }
 )
 #: a stalled input the cycle can do without (STA's adapted timing) is waited for at least this

@@ -457,9 +457,9 @@ class NaoBridgeNode(ManagedNode):
             return
         t_ns = time_to_ns(msg.clock)
         if t_ns == self.last_clock_ns:
-            for command in self.recent:
-                if command.t_ns == t_ns:
-                    self.publish_command(command)
+            # a snapshot: publishing appends to recent a command that is not its last
+            for command in [c for c in self.recent if c.t_ns == t_ns]:
+                self.publish_command(command)
         self.last_clock_ns = t_ns
         if self.paced_by_joint_states() and self.recent:
             return  # the packets pace the commands
@@ -613,7 +613,7 @@ class NaoBridgeNode(ManagedNode):
             self.pub_lola_stiffness.publish(
                 JointStiffnesses(indexes=indexes, stiffnesses=[level] * len(indexes))
             )
-        if not self.recent or self.recent[-1] is not command:
+        if all(sent is not command for sent in self.recent):  # a resend is not new
             self.recent.append(command)
 
     def publish_diagnostics(self, t_s: float) -> None:
