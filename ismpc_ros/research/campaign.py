@@ -367,28 +367,13 @@ def support_switches(trial: Trial, engine: str) -> list[float]:
     """
     duration = trial.window_start_s + 2.0
     if engine == "lip":
-        from ..core.simulation import simulate
-        from ..core.sta import StepTimingAdapter
-        from ..robots import load_robot
-
-        config = load_robot("nao")
-        adapter = StepTimingAdapter(config) if trial.sta else None
-        ticks = simulate(config, duration, (0.1, 0.0), None, adapter).ticks
+        ticks = lip_walk(trial, duration, pushed=False).ticks
         times = [tick["t"] for tick in ticks]
         sides = [tick["support_side"] for tick in ticks]
     else:
-        from ..robots.nao.body import nao_body_constants
-        from ..sim.body_loop import BodyWalkSettings, run_body_walk
+        from ..sim.body_loop import run_body_walk
 
-        series = run_body_walk(
-            BodyWalkSettings(
-                duration_s=duration,
-                sta=trial.sta,
-                push_point_m=nao_body_constants().torso_box_center_m,
-                options=body_options(trial),
-                state_source="estimator",
-            )
-        )["series"]
+        series = run_body_walk(body_walk_settings(trial, duration, pushed=False))["series"]
         times = [float(t) for t in series["t"]]
         sides = [int(v) for v in series["support_side"]]
     return [t for t, before, after in zip(times[1:], sides, sides[1:]) if before != after]
@@ -523,26 +508,22 @@ def body_options(trial: Trial) -> Any:
     )
 
 
-def offline_trial(trial: Trial) -> dict[str, Any]:
-    """Run a trial with the offline body loop (run_body_walk); its record."""
-    from ..robots import load_robot
+def body_walk_settings(trial: Trial, duration_s: float, pushed: bool = True) -> Any:
+    """The offline body walk of a trial (its body, noise, estimator), pushed or not."""
     from ..robots.nao.body import nao_body_constants
-    from ..sim.body_loop import BodyWalkSettings, run_body_walk
+    from ..sim.body_loop import BodyWalkSettings
     from ..sim.mujoco_body import Pendulum
 
-    started = time.monotonic()
-    trial = aligned_trial(trial, "offline")
-    config = load_robot("nao")
     push = None
     pendulum = None
-    if trial.pendulum is None:
+    if pushed and trial.pendulum is None:
         fx, fy = trial.force_n
         push = (fx, fy, trial.push_time_s, trial.push_duration_s)
-    else:
+    elif pushed and trial.pendulum is not None:
         mass, length, angle, release = trial.pendulum
         pendulum = Pendulum(mass, length, math.radians(angle), trial.direction_xy, release)
-    settings = BodyWalkSettings(
-        duration_s=trial.duration_s,
+    return BodyWalkSettings(
+        duration_s=duration_s,
         sta=trial.sta,
         push=push,
         push_point_m=nao_body_constants().torso_box_center_m,
@@ -550,6 +531,30 @@ def offline_trial(trial: Trial) -> dict[str, Any]:
         options=body_options(trial),
         state_source="estimator",
     )
+
+
+def lip_walk(trial: Trial, duration_s: float, pushed: bool = True) -> Any:
+    """The trial on the NAO LIP (core.simulation.simulate), pushed or not; its result."""
+    from ..core.simulation import Push, simulate
+    from ..core.sta import StepTimingAdapter
+    from ..robots import load_robot
+
+    config = load_robot("nao")
+    push = Push(trial.force_n, trial.push_time_s, trial.push_duration_s) if pushed else None
+    adapter = StepTimingAdapter(config) if trial.sta else None
+    return simulate(config, duration_s, (0.1, 0.0), push, adapter)
+
+
+def offline_trial(trial: Trial) -> dict[str, Any]:
+    """Run a trial with the offline body loop (run_body_walk); its record."""
+    from ..robots import load_robot
+    from ..sim.body_loop import run_body_walk
+
+    started = time.monotonic()
+    trial = aligned_trial(trial, "offline")
+    config = load_robot("nao")
+    settings = body_walk_settings(trial, trial.duration_s)
+    pendulum = settings.pendulum
     result = run_body_walk(settings)
     series = result["series"]
     stop = fall = None
@@ -605,8 +610,6 @@ def lip_trial(trial: Trial) -> dict[str, Any]:
         ConfigError: a pendulum trial (a pendulum needs a body).
 
     """
-    from ..core.simulation import Push, simulate
-    from ..core.sta import StepTimingAdapter
     from ..robots import load_robot
 
     if trial.pendulum is not None:
@@ -614,13 +617,7 @@ def lip_trial(trial: Trial) -> dict[str, Any]:
     started = time.monotonic()
     trial = aligned_trial(trial, "lip")
     config = load_robot("nao")
-    result = simulate(
-        config,
-        trial.duration_s,
-        (0.1, 0.0),
-        Push(trial.force_n, trial.push_time_s, trial.push_duration_s),
-        StepTimingAdapter(config) if trial.sta else None,
-    )
+    result = lip_walk(trial, trial.duration_s)
     ticks = result.ticks
     t = [tick["t"] for tick in ticks]
     candidate = [tick["candidate_next_landing_s"] for tick in ticks]
@@ -1061,9 +1058,16 @@ def plot_campaign(
 
     fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
     _draw_rates(ax, rows, unit, title or "NAO on the MuJoCo body: push recovery")
+    return _save_figure(fig, out_png, 100)
+
+
+def _save_figure(fig: Any, out_png: str | Path, dpi: int) -> Path:
+    """Write a figure (its folder made) and close it; its path."""
+    import matplotlib.pyplot as plt
+
     path = Path(out_png)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -1091,11 +1095,7 @@ def plot_directions(
         ax.set_visible(False)
     if title:
         fig.suptitle(title, fontsize=10)
-    path = Path(out_png)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, out_png, 90)
 
 
 def write_outputs(
