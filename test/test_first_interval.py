@@ -130,7 +130,8 @@ def test_qp_sta_rows_move_by_the_shrink_and_only_when_asked():
     moved = np.array(without.b) - np.array(with_margin.b)
     assert np.allclose(moved, np.maximum(eps, shrink) - eps, atol=1e-15)
     assert np.any(shrink > eps)  # this ZMP, 2 cm behind the center, costs more than eps
-    assert StepTimingAdapter(paper).first_interval(t, plan, state) == (0.0, 0.0, 0.0, 0.0)
+    assert StepTimingAdapter(paper).margins(t, plan, zmp) == tuple(eps)
+    assert StepTimingAdapter(cfg).margins(t, plan, zmp) == tuple(np.maximum(eps, shrink))
 
 
 @pytest.mark.parametrize("push_s", [2.80, 3.35])

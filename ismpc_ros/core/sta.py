@@ -180,19 +180,21 @@ class StepTimingAdapter:
             dl_min = max(dl_min, _delta_lambda(eta, next_landing - ramp_start))
         return dl_min, dl_max, eps_t
 
-    def first_interval(
-        self, t_s: float, plan: FootstepPlan, state: np.ndarray
+    def margins(
+        self, t_s: float, plan: FootstepPlan, zmp_xy: np.ndarray
     ) -> tuple[float, float, float, float]:
-        """QP-MPC's loss of F over its first interval, rows as BOUND_ROWS [m].
+        """QP-STA's margin of each bound (rows as BOUND_ROWS) [m], the ZMP of t_k given.
 
-        feasibility.first_interval_shrink of the state's ZMP with sta_first_interval_margin,
-        zeros without (the paper's QP-STA). Each row's margin is then max(eps, this): eps
-        already covers a loss up to its size, and a nominal walk lives within eps of F.
+        The paper's eps_x, eps_y; with sta_first_interval_margin each is the larger of eps
+        and feasibility.first_interval_shrink (QP-MPC's loss of F over its first interval):
+        eps already covers a loss up to its size, and a nominal walk lives within eps of F.
         """
-        if not self.config.sta_first_interval_margin:
-            return (0.0, 0.0, 0.0, 0.0)
-        zmp = np.asarray(state, dtype=float)[:, 2]
-        return first_interval_shrink(t_s, plan, self.config, zmp)
+        cfg = self.config
+        ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
+        if not cfg.sta_first_interval_margin:
+            return (ex, ex, ey, ey)
+        s0, s1, s2, s3 = first_interval_shrink(t_s, plan, cfg, zmp_xy)
+        return (max(ex, s0), max(ex, s1), max(ey, s2), max(ey, s3))
 
     def problem(
         self, t_s: float, plan: FootstepPlan, state: np.ndarray, context: TimingContext
@@ -220,21 +222,15 @@ class StepTimingAdapter:
             lin_lo,
             lin_hi,
         )
-        (xc, xv, _), (yc, yv, _) = state.tolist()
+        (xc, xv, xz), (yc, yv, yz) = state.tolist()
         # in the frame of F's bounds: the world, or the support footstep's when turning
         xu, yu = coefficients.in_frame(xc + xv / cfg.eta, yc + yv / cfg.eta)
-        ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
-        s0, s1, s2, s3 = self.first_interval(t_s, plan, state)
+        m0, m1, m2, m3 = self.margins(t_s, plan, (xz, yz))
         # lower bounds: ab dl + gb + eps <= xu ; upper bounds: xu <= ab dl + gb - eps
         problem = StaProblem(
             dl_hat,
             (ab[0], -ab[1], ab[2], -ab[3]),
-            (
-                xu - gb[0] - max(ex, s0),
-                gb[1] - max(ex, s1) - xu,
-                yu - gb[2] - max(ey, s2),
-                gb[3] - max(ey, s3) - yu,
-            ),
+            (xu - gb[0] - m0, gb[1] - m1 - xu, yu - gb[2] - m2, gb[3] - m3 - yu),
             dl_min,
             dl_max,
         )
@@ -364,7 +360,7 @@ class StepTimingAdapter:
                 float(np.abs(positions[3] - positions[1]).max()) / cfg.swing_velocity_max_mps,
             )
         xu, yu = divergent_component(state, cfg.eta).tolist()
-        ex, ey = cfg.feasibility_margin_x_m, cfg.feasibility_margin_y_m
+        zmp = np.asarray(state, dtype=float)[:, 2]
         in_ds = context.in_double_support
 
         def timing(duration_s: float) -> tuple[float, float]:
@@ -378,13 +374,8 @@ class StepTimingAdapter:
             except PlanError:
                 return math.inf  # beyond what the bounds can represent: never chosen
             px, py = coefficients.in_frame(xu, yu)
-            s0, s1, s2, s3 = self.first_interval(t_s, retimed, state)
-            return max(
-                lo_x + max(ex, s0) - px,
-                px - hi_x + max(ex, s1),
-                lo_y + max(ey, s2) - py,
-                py - hi_y + max(ey, s3),
-            )
+            m0, m1, m2, m3 = self.margins(t_s, retimed, zmp)
+            return max(lo_x + m0 - px, px - hi_x + m1, lo_y + m2 - py, py - hi_y + m3)
 
         shortest = cfg.step_duration_min_s
         longest = cfg.step_duration_max_s
