@@ -299,14 +299,15 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
     assert 0.3 < max(abs(math.degrees(o)) for o in offsets) < 10.0
     assert max(moved) > 1e-4
     offline = []
-    original = ground_truth_state.GroundTruthState.estimate
+    original = ground_truth_state.GroundTruthState.correct
 
-    def recording(self: GroundTruthState, measurement: GroundTruth) -> np.ndarray:
-        state = original(self, measurement)
+    def recording(self: GroundTruthState, com: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        state = original(self, com, velocity)
         offline.append(state[:, :2].copy())
         return state
 
-    monkeypatch.setattr(ground_truth_state.GroundTruthState, "estimate", recording)
+    # the offline loop measures once per tick, then corrects (estimate = measure + correct)
+    monkeypatch.setattr(ground_truth_state.GroundTruthState, "correct", recording)
     walk = run_body_walk(
         BodyWalkSettings(duration_s=duration, velocity_mps=(0.0, 0.0), yaw_rate_rad_s=rate)
     )

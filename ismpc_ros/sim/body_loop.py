@@ -356,11 +356,10 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
             truth = measured
             if odometry.anchor_side is not None:  # the odometry frame's heading: its anchor's
                 truth = replace(truth, heading=(odometry.anchor_side, odometry.anchor_yaw))
-        com = estimator.anchored(truth)
-        com_velocity = np.asarray(estimator.aligned(truth).com_velocity_mps)
+        com, com_velocity = estimator.measure(truth)
         if s.feedback:  # the LIP's prediction of t_k corrected by the measurement
             estimator.set_prediction(loop.state)
-            loop.state = estimator.estimate(truth)
+            loop.state = estimator.correct(com, com_velocity)
         measured_state = loop.state.copy()
         record = loop.step()
         if "fell" in record:

@@ -195,6 +195,11 @@ class GroundTruthState:
             com[:2] += self.support_xy - np.asarray(truth.sole_xy(self.support_side))[:2]
         return com
 
+    def measure(self, truth: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
+        """The anchored CoM (3,) and its velocity (3,), turned as ``aligned`` turns them."""
+        truth = self.aligned(truth)
+        return self._placed(truth), np.asarray(truth.com_velocity_mps, dtype=float)
+
     def estimate(self, truth: GroundTruth) -> np.ndarray:
         """The state (2, 3) of this instant: the prediction corrected by the anchored CoM.
 
@@ -202,9 +207,17 @@ class GroundTruthState:
             ConfigError: a non-finite measurement (the estimate is then the prediction).
 
         """
-        truth = self.aligned(truth)
-        self.measured_com = self._placed(truth)
-        velocity = np.asarray(truth.com_velocity_mps, dtype=float)
+        return self.correct(*self.measure(truth))
+
+    def correct(self, com: np.ndarray, com_velocity: np.ndarray) -> np.ndarray:
+        """The state (2, 3): the prediction corrected by a measurement ``measure`` made.
+
+        Raises:
+            ConfigError: a non-finite measurement (the estimate is then the prediction).
+
+        """
+        self.measured_com = np.array(com, dtype=float)
+        velocity = np.asarray(com_velocity, dtype=float)
         self.state = self.observer.correct(self.measured_com[:2], velocity[:2])
         return self.state.copy()
 
