@@ -431,8 +431,8 @@ class IsMpc:
         # bounds M^T c_k -+ s^2 d_z / 2 (M^T M = s^2 I)
         center, half, scale2 = structure.center, structure.half, structure.scale2
         np.einsum("krj,kj->rk", structure.rotation, structure.center_rows, out=center)
-        np.hypot(structure.cos_row, structure.sin_row, out=scale2)
-        np.square(scale2, out=scale2)
+        rotation_rows = structure.rows[:, :2]  # (mc, ms): s^2 = mc^2 + ms^2
+        np.einsum("kj,kj->k", rotation_rows, rotation_rows, out=scale2)
         np.multiply(structure.half_zmp, scale2, out=half)
         bounds = structure.bounds
         np.subtract(center, half, out=structure.zmp_lower)
@@ -560,7 +560,6 @@ class _CoupledStructure:
         self.rows = np.zeros((c, 6 + cap))
         self.rotation = _view(self.rows[:, :4], (c, 2, 2))
         self.rotation_t = self.rotation.transpose(1, 0, 2)
-        self.cos_row, self.sin_row = self.rows[:, 0], self.rows[:, 1]
         self.cos_column, self.sin_column = self.rows[:, 0:1], self.rows[:, 1:2]
         self.center_rows = self.rows[:, 4:6]
         self.minus_weights = self.rows[:, 6:]
