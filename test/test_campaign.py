@@ -307,7 +307,9 @@ def test_phase_paired_trials_meet_the_same_phase_of_their_own_gait():
     with pytest.raises(ConfigError):
         CampaignSpec(phase_paired=True, pendulum=(2.0, 0.6), pendulum_angles_deg=(30.0,))
     # on the body (the probe is the offline loop, whose records the graph's equal)
-    body = replace(spec, engine="offline", trials=1, workers=1, phase_paired=True)
+    body = replace(
+        spec, engine="offline", trials=1, phase_paired=True, window_start_s=1.0, recovery_s=0.5
+    )
     on_body = _phases(run_campaign(body)["records"])[0]
     assert abs(on_body[True] - on_body[False]) < 0.07, on_body
 

@@ -174,7 +174,8 @@ def stacked(solution, c: int) -> np.ndarray:
 def test_the_coupled_qp_built_is_the_one_written_out_from_its_definition(robot, walk):
     mpc = IsMpc(robot_config(robot))
     coupled = 0
-    for t, plan, state in walk_ticks(robot, walk):
+    stride = 4 if robot == "hrp4" else 1  # HRP-4's written-out QP (C = 100) is the costly part
+    for t, plan, state in walk_ticks(robot, walk)[::stride]:
         problem, f_in = mpc.build_coupled(t, plan, state)
         hessian, f, a, lower, upper = reference_problem(mpc, t, plan, state)
         np.testing.assert_allclose(problem.a, a, rtol=0, atol=1e-12)
@@ -208,7 +209,7 @@ def test_the_warm_started_coupled_solution_is_the_qp_solved_by_other_solvers(rob
     for i, (t, plan, state) in enumerate(walk_ticks(robot, walk)):
         solution = mpc.solve_coupled(t, plan, state)  # every tick: the guess follows the walk
         assert solution.found, solution.status
-        if i % 5:
+        if i % (15 if robot == "hrp4" else 5):
             continue
         hessian, f, a, lower, upper = reference_problem(mpc, t, plan, state)
         cold = make_backend("daqp", hessian, m, num_equalities=2, warm_start=False)

@@ -220,7 +220,7 @@ def test_f_est_corners_are_feasible_for_the_coupled_qp(setup, walk):
     eta = cfg.eta
     mpc = IsMpc(cfg)
     margin = 1e-3
-    cases = windows(setup, walk)[::9]
+    cases = windows(setup, walk)[::18]  # the coupled QP at C = 100 is the costly part
     assert len(cases) > 10
     checked = 0
     for t, plan, _ in cases:
