@@ -279,18 +279,19 @@ def graph_and_offline(tmp_path, state_source: str, duration: float = 3.0):
             p, v = record.message.pose.pose.position, record.message.twist.twist.linear
             graph_states.append([[p.x, v.x], [p.y, v.y]])
     offline = []
-    original = ground_truth_state.GroundTruthState.estimate
+    # the offline loop measures once per tick, then corrects (estimate = measure + correct)
+    original = ground_truth_state.GroundTruthState.correct
 
-    def recording(self, truth):
-        state = original(self, truth)
+    def recording(self, com, velocity):
+        state = original(self, com, velocity)
         offline.append(state[:, :2].copy())
         return state
 
-    ground_truth_state.GroundTruthState.estimate = recording
+    ground_truth_state.GroundTruthState.correct = recording
     try:
         walk = run_body_walk(BodyWalkSettings(duration_s=duration, state_source=state_source))
     finally:
-        ground_truth_state.GroundTruthState.estimate = original
+        ground_truth_state.GroundTruthState.correct = original
     assert not walk["fell"]
     return analysis, result["bag"], np.array(graph_states), np.array(offline)
 
