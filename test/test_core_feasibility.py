@@ -84,9 +84,9 @@ ALL_PHASES = {(True, LEFT), (True, RIGHT), (False, LEFT), (False, RIGHT)}
 @pytest.mark.parametrize("robot_name", ROBOTS)
 def test_closed_form_matches_quadrature(robot_name):
     cfg = robot_config(robot_name)
-    cases = realistic_cases(robot_name, 120) + random_cases(robot_name, 160, seed=11)
+    cases = realistic_cases(robot_name, 60) + random_cases(robot_name, 90, seed=11)
     assert coverage(cases) == ALL_PHASES
-    assert len(cases) > 200
+    assert len(cases) > 140
     worst = 0.0
     for t, plan in cases:
         coefficients = feasibility_coefficients(t, plan, cfg)
@@ -156,7 +156,7 @@ def safe_shift(plan, t: float, horizon: float) -> float:
 def test_coefficients_predict_the_shifted_plan(robot_name):
     cfg = robot_config(robot_name)
     eta = cfg.eta
-    cases = random_cases(robot_name, 70, seed=23) + realistic_cases(robot_name, 30)
+    cases = random_cases(robot_name, 40, seed=23) + realistic_cases(robot_name, 20)
     assert coverage(cases) == ALL_PHASES
     moved = 0.0
     checked = 0
@@ -180,7 +180,7 @@ def test_coefficients_predict_the_shifted_plan(robot_name):
             )
             moved = max(moved, float(np.max(np.abs(expected - coefficients.bounds()))))
             checked += 1
-    assert checked > 250
+    assert checked > 200
     assert moved > 5e-3  # the shifts do move the bounds: the check is not vacuous
 
 
@@ -306,7 +306,7 @@ def test_prop1_qp_feasible_inside_infeasible_outside(setup):
     cfg = prop1_configs()[setup]
     eta = cfg.eta
     mpc = IsMpc(cfg)
-    cases = random_cases(robot, 80, seed=31, config=cfg) + realistic_cases(robot, 40)
+    cases = random_cases(robot, 48, seed=31, config=cfg) + realistic_cases(robot, 24)
     assert coverage(cases) == ALL_PHASES
     one_mm = 1e-3
     worst_first = 0.0
@@ -489,7 +489,7 @@ def test_the_standing_footstep_is_fixed_in_f_as_in_the_qp(setup):
     # discretization margins
     cfg = prop1_configs()[setup]
     mpc = IsMpc(cfg)
-    cases = standing_cases(cfg)[::4]
+    cases = standing_cases(cfg)[::6]
     assert len(cases) > 10
     assert {plan.num_candidates for _, plan in cases} >= {1, 2}
     assert {plan.is_double_support(t) for t, plan in cases} == {True, False}

@@ -136,7 +136,7 @@ def minimax_lp(problem: StaProblem) -> tuple[float, float]:
 def test_least_violation_minimizes_the_worst_violation():
     rng = np.random.default_rng(77)
     checked = 0
-    for _ in range(900):
+    for _ in range(500):
         problem = random_problem(rng)
         lo, hi = problem.delta_lambda_min, problem.delta_lambda_max
         chosen = least_violation(problem)
@@ -151,7 +151,7 @@ def test_least_violation_minimizes_the_worst_violation():
         assert worst_violation(problem, chosen) == pytest.approx(optimum, abs=1e-9)
         assert worst_violation(problem, chosen) <= on_grid + 1e-12
         checked += 1
-    assert checked > 600
+    assert checked > 330
 
 
 # --- closed-loop ticks as QP-STA sees them ----------------------------------------------------

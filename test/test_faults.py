@@ -3,12 +3,15 @@
 Every run is a fresh multi-process graph in a domain of its own, paced at real time; the
 assertions are on what the record shows (alarms, lost cycles, non-finite values, how the walk
 ended), never on how many periods the detection took on this machine: that figure is the
-command's table, in doc/reliability.md.
+command's table, in doc/reliability.md. The runs go two at a time (each in its own domain, its
+own rclpy context), started with the module's first test; each test waits for its own.
 """
 
 from __future__ import annotations
 
 import os
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
 
 import pytest
 
@@ -19,11 +22,36 @@ from ismpc_ros.tools.faults import FAULTS_BY_NAME, _finite_floats, analyze, form
 #: time there); the mechanisms under test are the same for every robot
 ROBOT = "nao"
 DELTA_S = 0.05  # NAO's control period
+#: the faults the tests run, longest first (two at a time), each with its domain offset
+RUNS = {
+    "now_plan": 23,
+    "kill_sta": 21,
+    "kill_gait_generator": 22,
+    "nan_state": 1,
+    "huge_steps_plan": 3,
+    "withheld_state": 4,
+    "clock_jump_back": 5,
+    "huge_cmd_vel": 20,
+}
 
 
-def run(name: str, tmp_path, robot: str = ROBOT, offset: int = 0) -> dict:
-    domain = 150 + (os.getpid() + offset) % 50
-    return run_fault(FAULTS_BY_NAME[name], robot, tmp_path / name, domain)
+@pytest.fixture(scope="module")
+def faults(tmp_path_factory):
+    """Each fault's run, as a future: (its output directory, its summary)."""
+    out = tmp_path_factory.mktemp("faults")
+
+    def one(name: str) -> tuple[Path, dict]:
+        domain = 150 + (os.getpid() + RUNS[name]) % 50
+        return out / name, run_fault(FAULTS_BY_NAME[name], ROBOT, out / name, domain)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures: dict[str, Future] = {name: pool.submit(one, name) for name in RUNS}
+        yield futures
+
+
+def run(name: str, faults: dict[str, Future]) -> dict:
+    """The summary of that fault's run (its exception, if it raised one)."""
+    return faults[name].result()[1]
 
 
 def assert_no_garbage(result: dict) -> None:
@@ -32,66 +60,65 @@ def assert_no_garbage(result: dict) -> None:
     assert result["fell"] is None, result
 
 
-def test_a_bad_state_is_rejected_and_the_walk_goes_on(tmp_path):
-    result = run("nan_state", tmp_path, offset=1)
+def test_a_bad_state_is_rejected_and_the_walk_goes_on(faults):
+    result = run("nan_state", faults)
     assert_no_garbage(result)
     assert result["detected"] is not None and result["detected"]["level"] == "ERROR"
     assert "rejected com_state" in result["detected"]["message"]
     assert result["last_state_s"] == pytest.approx(3.0 - DELTA_S)
 
 
-def test_a_bad_plan_is_refused_naming_it(tmp_path):
-    result = run("huge_steps_plan", tmp_path, offset=3)
+def test_a_bad_plan_is_refused_naming_it(faults):
+    result = run("huge_steps_plan", faults)
     assert_no_garbage(result)
     alarm = result["detected"]
     assert alarm is not None and alarm["level"] == "ERROR", result
     assert "rejected footstep_plan" in alarm["message"]
 
 
-def test_a_withheld_state_is_a_stall_and_the_walk_resumes(tmp_path):
-    result = run("withheld_state", tmp_path, offset=4)
+def test_a_withheld_state_is_a_stall_and_the_walk_resumes(faults):
+    result = run("withheld_state", faults)
     assert_no_garbage(result)
     assert result["detected"]["level"] == "ERROR"
     assert "stalled" in result["detected"]["message"]
     assert result["last_state_s"] == pytest.approx(3.0 - DELTA_S)
 
 
-def test_a_clock_that_jumps_back_is_reported_and_harmless(tmp_path):
-    result = run("clock_jump_back", tmp_path, offset=5)
+def test_a_clock_that_jumps_back_is_reported_and_harmless(faults):
+    result = run("clock_jump_back", faults)
     assert_no_garbage(result)
     assert "clock jumped back" in result["detected"]["message"]
 
 
-def test_a_huge_velocity_is_clamped_with_a_warning(tmp_path):
-    result = run("huge_cmd_vel", tmp_path, offset=20)
+def test_a_huge_velocity_is_clamped_with_a_warning(faults):
+    result = run("huge_cmd_vel", faults)
     assert_no_garbage(result)
     assert result["detected"]["level"] == "WARN"
     assert "clamped" in result["detected"]["message"]
 
 
-def test_a_killed_sta_is_an_error_the_walk_goes_on_and_the_restarted_one_rejoins(tmp_path):
-    result = run("kill_sta", tmp_path, offset=21)
+def test_a_killed_sta_is_an_error_the_walk_goes_on_and_the_restarted_one_rejoins(faults):
+    result = run("kill_sta", faults)
     assert_no_garbage(result)
     assert result["detected"]["level"] == "ERROR"
     assert result["last_state_s"] == pytest.approx(4.0 - DELTA_S)
-    log = (tmp_path / "kill_sta" / "logs" / "restart" / "sta_node.log").read_text()
+    log = (faults["kill_sta"].result()[0] / "logs" / "restart" / "sta_node.log").read_text()
     assert "Traceback" not in log
 
 
-def test_a_killed_gait_generator_stops_the_graph_safely_and_its_restart_refuses(tmp_path):
-    result = run("kill_gait_generator", tmp_path, offset=22)
+def test_a_killed_gait_generator_stops_the_graph_safely_and_its_restart_refuses(faults):
+    result = run("kill_gait_generator", faults)
     assert_no_garbage(result)
     assert result["detected"]["level"] == "ERROR"
     assert result["last_state_s"] < 2.0  # stopped, not walking on without a controller
-    log = (
-        tmp_path / "kill_gait_generator" / "logs" / "restart" / "gait_generator_node.log"
-    ).read_text()
+    out = faults["kill_gait_generator"].result()[0]
+    log = (out / "logs" / "restart" / "gait_generator_node.log").read_text()
     assert "refusing to take over" in log
     # the bridge held, then ramped the stiffness down
     from ismpc_ros.tools.bag import BagReader
 
     messages = []
-    with BagReader(tmp_path / "kill_gait_generator" / "faults.mcap") as reader:
+    with BagReader(out / "faults.mcap") as reader:
         for record in reader.messages(["/diagnostics"]):
             for status in record.message.status:
                 if status.name.endswith("nao_bridge_node"):
@@ -99,8 +126,8 @@ def test_a_killed_gait_generator_stops_the_graph_safely_and_its_restart_refuses(
     assert any("stiffness ramps down" in m for m in messages), messages
 
 
-def test_a_finite_plan_landing_from_now_is_followed_and_ends_standing(tmp_path):
-    result = run("now_plan", tmp_path, offset=23)
+def test_a_finite_plan_landing_from_now_is_followed_and_ends_standing(faults):
+    result = run("now_plan", faults)
     assert_no_garbage(result)
     assert result["last_state_s"] == pytest.approx(6.0 - DELTA_S)
 

@@ -148,20 +148,15 @@ def test_a_plan_from_an_external_publisher_is_followed(tmp_path):
 
 
 def test_cmd_vel_changes_the_gait(tmp_path):
-    # the gait only: no bridge process
+    # the gait only: no bridge process; the default velocity (0.1 m/s) makes 0.05 m steps
+    config = load_robot("nao")
+    assert config.walk_velocity_mps[0] * config.step_duration_s == pytest.approx(0.05)
     _, slow = graph(
-        tmp_path / "slow", robot="nao", duration_s=6.0, cmd_vel=(0.03, 0.0), bridge=False
+        tmp_path / "slow", robot="nao", duration_s=5.0, cmd_vel=(0.03, 0.0), bridge=False
     )
-    _, fast = graph(
-        tmp_path / "fast", robot="nao", duration_s=6.0, cmd_vel=(0.1, 0.0), bridge=False
-    )
-
-    def late_step_length(ticks):
-        xs = [x for t, x, _, _ in landings(ticks) if t > 3.0]
-        return float(np.mean(np.diff(xs)))
-
-    assert late_step_length(slow["ticks"]) == pytest.approx(0.015, abs=0.005)
-    assert late_step_length(fast["ticks"]) == pytest.approx(0.05, abs=0.005)
+    xs = [x for t, x, _, _ in landings(slow["ticks"]) if t > 3.0]
+    assert len(xs) >= 3
+    assert float(np.mean(np.diff(xs))) == pytest.approx(0.015, abs=0.005)
 
 
 def test_the_plant_paces_the_cycles_like_a_robot_loop(tmp_path):

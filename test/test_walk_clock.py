@@ -90,6 +90,15 @@ class Bus:
             if t == topic
         ]
 
+    def count(self, topic: str) -> int:
+        """How many messages were sent on a topic."""
+        return sum(1 for t, _ in self.log if t == topic)
+
+    def last(self, topic: str, msg_type):
+        """The last message sent on a topic, decoded."""
+        m = next(m for t, m in reversed(self.log) if t == topic)
+        return deserialize_message(bytes(m), msg_type) if isinstance(m, (bytes, bytearray)) else m
+
 
 def controllers():
     from ismpc_ros.nodes.footstep_plan_node import FootstepPlanNode
@@ -123,9 +132,9 @@ def walk(origin_ns: int | None, cycles: int, stop_at: int | None = None):
             if k == 0 and origin_ns is not None:
                 # the origin comes after the first state: the state waits for it
                 bus.publish("/walk_start", Header(stamp=ns_to_time(origin_ns), frame_id="world"))
-            references = bus.sent("/reference", MultiDOFJointTrajectory)
-            assert len(references) == k + 1, f"cycle {k}: no reference"
-            sample = cdr_to_reference(serialize_message(references[-1]))
+            assert bus.count("/reference") == k + 1, f"cycle {k}: no reference"
+            last = bus.last("/reference", MultiDOFJointTrajectory)
+            sample = cdr_to_reference(serialize_message(last))
             com, velocity = sample.positions_next[0, :2], sample.velocities_next[0, :2]
             zmp = sample.positions_next[1, :2]
             state = np.column_stack([com, velocity, zmp])
@@ -407,9 +416,9 @@ def test_another_nodes_wall_stamped_states_at_20_hz_drive_the_walk(ros):
             clock.now_ns = tick_ns
             relay.on_tick()
             tick_ns += delta_ns
-            references = bus.sent("/reference", MultiDOFJointTrajectory)
-            if references:  # the body follows the reference (the LIP closes the loop)
-                sample = cdr_to_reference(serialize_message(references[-1]))
+            if bus.count("/reference"):  # the body follows the reference (the LIP closes the loop)
+                last = bus.last("/reference", MultiDOFJointTrajectory)
+                sample = cdr_to_reference(serialize_message(last))
                 state = np.column_stack(
                     [
                         sample.positions_next[0, :2],
