@@ -50,7 +50,7 @@ def faults(tmp_path_factory):
 
 
 def run(name: str, faults: dict[str, Future]) -> dict:
-    """The summary of that fault's run (its exception, if it raised one)."""
+    """That fault's summary, once its graph is done; its exception if it raised one."""
     return faults[name].result()[1]
 
 
