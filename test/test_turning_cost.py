@@ -268,3 +268,93 @@ def test_daqp_reports_and_takes_working_sets():
     np.testing.assert_allclose(
         other.solve(f, a, lower, upper, working_set=codes).x, reference.x, atol=1e-9
     )
+
+
+def solved_ticks(robot: str, command, seconds: float = 3.0) -> list:
+    """(t, plan, state) exactly as a closed loop's IS-MPC was given them (plan objects kept)."""
+    cfg = robot_config(robot)
+    loop = ClosedLoop(cfg, command[0], yaw_rate_rad_s=command[1])
+    given = []
+    solve = loop.mpc.solve
+
+    def record(t, plan, state):
+        given.append((t, plan, np.array(state)))
+        return solve(t, plan, state)
+
+    loop.mpc.solve = record
+    for _ in range(int(round(seconds / cfg.sampling_time_s))):
+        assert "fell" not in loop.step()
+    return given
+
+
+def with_common_yaw(ticks: list, yaw: float) -> list:
+    """A straight walk's ticks turned by `yaw`: every footstep of every plan at that yaw."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    rotation = np.array([[c, -s], [s, c]])
+    turned: dict[int, FootstepPlan] = {}
+    out = []
+    for t, plan, state in ticks:
+        if id(plan) not in turned:
+            turned[id(plan)] = FootstepPlan(
+                plan.positions_in_world @ rotation.T,
+                plan.sides,
+                plan.landing_times_s,
+                plan.ds_end_times_s,
+                np.full(len(plan.sides), yaw),
+            )
+        out.append((t, turned[id(plan)], rotation @ state))
+    return out
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("walk", ["forward", "circle", "in place", "common yaw"])
+def test_a_prepared_plan_leaves_its_ticks_no_per_plan_work_and_the_same_solutions(
+    robot, walk, monkeypatch
+):
+    # IsMpc.prepare (the gait generator node's, on the candidate timing) builds what a plan's
+    # first tick paid for: with it, no tick builds a plan cache, turning data, a tail sum or
+    # kinematic bounds, and every solution is the unprepared one to the bit
+    from ismpc_ros.core import ismpc
+
+    cfg = robot_config(robot)
+    if walk == "forward" or walk == "common yaw":
+        ticks = solved_ticks(robot, ((0.1, 0.0), 0.0))
+        if walk == "common yaw":
+            ticks = with_common_yaw(ticks, 0.7)
+    else:
+        ticks = solved_ticks(robot, WALKS[walk])
+    plain, prepared = IsMpc(cfg), IsMpc(cfg)
+    in_tick = [False]
+    built: list[str] = []
+
+    def counted(cls, name):
+        original = getattr(cls, name)
+
+        def wrapper(self, *args):
+            if in_tick[0]:
+                memo = {"tail_suffix": "_suffix", "kinematic_bounds": "_kin_by_f_in"}.get(name)
+                if memo is None or args[0] not in getattr(self, memo):
+                    built.append(name)
+            return original(self, *args)
+
+        monkeypatch.setattr(cls, name, wrapper)
+
+    counted(ismpc._PlanCache, "__init__")
+    counted(ismpc._TurningData, "__init__")
+    counted(ismpc._PlanCache, "tail_suffix")
+    counted(ismpc._TurningData, "kinematic_bounds")
+    plans = set()
+    for t, plan, state in ticks:
+        expected = plain.solve(t, plan, state)
+        prepared.prepare(plan)
+        in_tick[0] = True
+        got = prepared.solve(t, plan, state)
+        in_tick[0] = False
+        assert expected.found and got.found
+        assert np.array_equal(got.zmp_velocities_mps, expected.zmp_velocities_mps)
+        assert np.array_equal(got.footsteps_in_world, expected.footsteps_in_world)
+        plans.add(id(plan))
+    assert built == []
+    assert len(plans) >= 5  # landings, each a new plan to prepare
+    coupled = plain._coupled is not None
+    assert coupled == (walk in ("circle", "in place"))

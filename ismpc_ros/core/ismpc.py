@@ -215,8 +215,51 @@ class IsMpc:
         return plan.positions_in_world[0] * self._decay_horizon + ramps @ increments
 
     def prepare(self, plan: FootstepPlan) -> None:
-        """Build the per-plan cache now (it is rebuilt anyway if another plan comes)."""
-        self._plan_cache(plan)
+        """Build now what the first tick of this plan object would otherwise pay for.
+
+        The plan cache with its anticipative-tail sums and, for a plan with yaws, its kind
+        and either the rotated plan's cache (one common yaw) or the coupled QP's per-plan data
+        (different yaws) with their kinematic bounds for every F. The gait generator node calls
+        it when the candidate timing comes, while the STA node works on it: a landing tick
+        then costs about what the others do. Another plan given to solve is prepared there, as
+        before; only one plan is kept prepared.
+        """
+        kind = 0.0 if plan.yaws_in_world_rad is None else self._kind_of(plan)
+        if kind is not None and kind != 0.0:
+            plan = self._turned_plan(plan, kind)
+        if kind is None and self._coupled is None:
+            self._coupled = _CoupledStructure(self)
+        cache = self._plan_cache(plan)
+        # the ticks of this plan: from its support's touch-down to the next landing (STA moves
+        # them by a few periods at most: what is not prepared is computed at the tick)
+        times = plan.landing_times_s.tolist()
+        ends = [t + self.horizon_s for t in times[1:3]]
+        firsts = range(
+            bisect_left(cache.landings, ends[0] - 1e-12), bisect_left(cache.landings, ends[-1]) + 1
+        )
+        for first in firsts:
+            cache.tail_suffix(first)
+        if kind is None:
+            turning = cache.turning(self)
+            for f_in in {min(max(first - 1, 0), self._capacity) for first in firsts}:
+                turning.kinematic_bounds(f_in)
+
+    def _kind_of(self, plan: FootstepPlan) -> float | None:
+        """common_yaw of the plan, memoized for the last plan object given."""
+        kind = self._yaw_kind
+        if kind is None or kind[0] is not plan:
+            kind = self._yaw_kind = (plan, common_yaw(plan))
+        return kind[1]
+
+    def _turned_plan(self, plan: FootstepPlan, yaw_rad: float) -> FootstepPlan:
+        """The plan in the frame of its footsteps' common yaw (memoized for the last one)."""
+        turned = self._turned
+        if turned is None or turned[0] is not plan:
+            c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+            local = plan.positions_in_world @ np.array([[c, -s], [s, c]])  # R^T p, per row
+            rotated = FootstepPlan(local, plan.sides, plan.landing_times_s, plan.ds_end_times_s)
+            turned = self._turned = (plan, rotated, yaw_rad)
+        return turned[1]
 
     def _plan_cache(self, plan: FootstepPlan) -> _PlanCache:
         cache = self._cache
@@ -291,13 +334,11 @@ class IsMpc:
         A straight plan is solved per axis; a plan with yaws as the module docstring says.
         """
         if plan.yaws_in_world_rad is not None:
-            kind = self._yaw_kind
-            if kind is None or kind[0] is not plan:
-                kind = self._yaw_kind = (plan, common_yaw(plan))
-            if kind[1] is None:
+            kind = self._kind_of(plan)
+            if kind is None:
                 return self.solve_coupled(t_s, plan, state)
-            if kind[1] != 0.0:
-                return self._solve_turned(t_s, plan, state, kind[1])
+            if kind != 0.0:
+                return self._solve_turned(t_s, plan, state, kind)
         return self._solve_axes(t_s, plan, state)
 
     def _solve_axes(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
@@ -345,15 +386,10 @@ class IsMpc:
         self, t_s: float, plan: FootstepPlan, state: np.ndarray, yaw_rad: float
     ) -> MpcSolution:
         """Every footstep at yaw theta: the per-axis QPs in the footsteps' frame, rotated back."""
-        turned = self._turned
-        if turned is None or turned[0] is not plan:
-            c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-            local = plan.positions_in_world @ np.array([[c, -s], [s, c]])  # R^T p, per row
-            rotated = FootstepPlan(local, plan.sides, plan.landing_times_s, plan.ds_end_times_s)
-            turned = self._turned = (plan, rotated, yaw_rad)
+        rotated = self._turned_plan(plan, yaw_rad)
         c, s = math.cos(yaw_rad), math.sin(yaw_rad)
         state_local = np.array([c * state[0] + s * state[1], -s * state[0] + c * state[1]])
-        solution = self._solve_axes(t_s, turned[1], state_local)
+        solution = self._solve_axes(t_s, rotated, state_local)
         sol = solution._solutions
         back = None
         if sol is not None:
@@ -824,7 +860,7 @@ class _PlanCache:
             structure.kinematics_of = self._turning
         return self._turning
 
-    def _tail_suffix(self, first: int) -> tuple[float, float]:
+    def tail_suffix(self, first: int) -> tuple[float, float]:
         """sum_{j >= first} e^{-eta (s_j - t_ref)} K_j (x^j - x^{j-1}) for both axes.
 
         K_j = (1 - e^{-eta w_j}) / (eta w_j) is what a ramp of width w_j wholly beyond the
@@ -864,5 +900,5 @@ class _PlanCache:
             tx += g * inc[0]
             ty += g * inc[1]
         scale = math.exp(eta * (t_s - self.t_ref))
-        sx, sy = self._tail_suffix(first_beyond)
+        sx, sy = self.tail_suffix(first_beyond)
         return tx + scale * sx, ty + scale * sy

@@ -279,6 +279,11 @@ class ClosedLoop:
         if int(plan.sides[1]) != self.gait.support_side:
             self.gait.land()  # a walk resumed from rest starts on the other foot
         self.touchdowns.observe(plan)  # every support, before STA may re-time its ramp
+        # IS-MPC's per-plan data for the candidate window, built as the gait generator node
+        # builds them: when the candidate timing comes, while STA works (its own process)
+        prepare_started = time.perf_counter()
+        self.gait.prepare(plan)
+        record["prepare_time_s"] = time.perf_counter() - prepare_started
         candidate_next = plan.next_landing_time_s
         in_ds = plan.is_double_support(t)
         sta_started = time.perf_counter()

@@ -61,7 +61,10 @@ def bench_ismpc(
     """Per-tick build and solve cost of IS-MPC (both axes) over a walk (default: forward).
 
     Wall times, and the thread's CPU time of build and solve together ("cpu"): on a loaded
-    machine the wall p99 measures the preemption, the CPU p99 the work.
+    machine the wall p99 measures the preemption, the CPU p99 the work. The tick is what the
+    state's arrival costs; the plan's data are prepared before it ("prepare", as the gait
+    generator node does when the candidate timing comes, while STA works): "with_prepare" is
+    the sum, what one thread doing both in turn would pay.
     """
 
     def new_loop() -> ClosedLoop:
@@ -72,12 +75,16 @@ def bench_ismpc(
     solve: list[float] = []
     total: list[float] = []
     cpu: list[float] = []
+    prepare: list[float] = []
+    with_prepare: list[float] = []
     failures = 0
     for _ in range(num_ticks):
         record = loop.step()
         build.append(record["qp_build_time_s"])
         solve.append(record["qp_solve_time_s"])
         total.append(record["qp_build_time_s"] + record["qp_solve_time_s"])
+        prepare.append(record.get("prepare_time_s", 0.0))
+        with_prepare.append(total[-1] + prepare[-1])
         solution = loop.last_solution
         if solution is not None:
             cpu.append(solution.cpu_time_s)
@@ -93,6 +100,8 @@ def bench_ismpc(
         "solve": _stats_us(solve),
         "total": _stats_us(total),
         "cpu": _stats_us(cpu) if cpu else None,
+        "prepare": _stats_us(prepare),
+        "with_prepare": _stats_us(with_prepare),
     }
 
 
@@ -227,7 +236,7 @@ def format_report(report: dict[str, Any]) -> str:
             lines.append(
                 f"  {'walk':<20}{'build med':>11}{'solve med':>11}{'total med':>11}"
                 f"{'total p99':>11}{'cpu med':>11}{'cpu p99':>11}{'ratio':>8}{'p99 x':>8}"
-                f"{'cpu p99 x':>10}"
+                f"{'cpu p99 x':>10}{'prep p99':>11}{'+prep p99':>11}"
             )
             straight = walks[0]
         for row in walks:
@@ -247,13 +256,20 @@ def format_report(report: dict[str, Any]) -> str:
                 f"{row['build']['median_us']:>9.1f}us{row['solve']['median_us']:>9.1f}us"
                 f"{row['total']['median_us']:>9.1f}us{row['total']['p99_us']:>9.1f}us"
                 f"{cpu_text}{ratio:>7.2f}x{ratio_p99:>7.2f}x{cpu_ratio}"
+                + (
+                    f"{row['prepare']['p99_us']:>9.1f}us{row['with_prepare']['p99_us']:>9.1f}us"
+                    if "prepare" in row
+                    else f"{'-':>22}"
+                )
                 + (f"  ({row['failures']} failures)" if row["failures"] else "")
             )
         lines.append(
             f"  ({base['ticks']} receding-horizon ticks per row; backends: ratio = total median "
             f"over the package backend's forward walk, * = package backend; walks: the package "
             f"backend, wall build, solve and total, the thread's CPU time of the tick (cpu), "
-            f"ratio, p99 x and cpu p99 x over the forward walk measured just before them)"
+            f"ratio, p99 x and cpu p99 x over the forward walk measured just before them; "
+            f"prep: the plan's data built when the candidate timing comes, before the tick; "
+            f"+prep: the tick and its preparation together)"
         )
         lines.append("")
     for robot, entry in report.get("sta", {}).items():
