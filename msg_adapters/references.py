@@ -12,7 +12,9 @@ ReferenceSample.sole_yaws_rad, one row (l_sole, r_sole) per point. A reference w
 are all the identity (every straight walk, and every message before yaws existed) is written and
 read as before, its yaws 0. A sole rotation that is not a flat unit quaternion is refused
 (MessageError naming the point, the joint and the value); the com and zmp rotations are not used.
-Quaternions carry yaws modulo 2 pi: decoded yaws are in [-pi, pi].
+Quaternions carry yaws modulo 2 pi: decoded yaws are in [-pi, pi]. Each sole's yaw rate is its
+velocity's angular.z [rad/s] (ReferenceSample.sole_yaw_rates_radps); all zero (a straight walk,
+a publisher without rates) decodes to None, which a consumer reads as "no rates given".
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ class ReferenceSample:
     ``sole_yaws_rad``: the soles' yaws about the world z axis [rad], shape
     (2 + len(preview), 2): row i for point i (0: t_k, 1: t_{k+1}, then the preview's), columns
     (l_sole, r_sole); None: every sole at yaw 0 (a straight walk). Decoded messages always
-    have it (zeros for identity rotations).
+    have it (zeros for identity rotations). ``sole_yaw_rates_radps``: their rates [rad/s],
+    the same shape, or None (none given: every angular.z 0).
     """
 
     t_ns: int
@@ -58,6 +61,7 @@ class ReferenceSample:
     velocities_next: np.ndarray
     preview: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
     sole_yaws_rad: np.ndarray | None = None
+    sole_yaw_rates_radps: np.ndarray | None = None
 
     def sole_yaws(self, point: int = 0) -> np.ndarray:
         """(l_sole, r_sole) yaws [rad] at point `point` (0: t_k, 1: t_{k+1}, 2..: preview)."""
@@ -94,11 +98,26 @@ def _rotations(yaws: np.ndarray | None) -> list[tuple[float, float, float, float
     return out
 
 
+def _angular_z(rates: np.ndarray | None) -> list[float]:
+    """The angular.z of JOINTS' velocities at one point, the soles' their yaw rates."""
+    out = [0.0] * len(JOINTS)
+    if rates is not None:
+        for row, rate in zip(_SOLE_ROWS, rates.tolist()):
+            out[row] = rate
+    return out
+
+
 def _point(
-    positions: np.ndarray, velocities: np.ndarray, t_s: float, yaws: np.ndarray | None = None
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    t_s: float,
+    yaws: np.ndarray | None = None,
+    rates: np.ndarray | None = None,
 ) -> MultiDOFJointTrajectoryPoint:
     point = MultiDOFJointTrajectoryPoint()
-    for p, v, q in zip(positions.tolist(), velocities.tolist(), _rotations(yaws)):
+    for p, v, q, wz in zip(
+        positions.tolist(), velocities.tolist(), _rotations(yaws), _angular_z(rates)
+    ):
         tf = Transform()
         tf.translation.x, tf.translation.y, tf.translation.z = p
         r = tf.rotation
@@ -106,6 +125,7 @@ def _point(
         point.transforms.append(tf)
         tw = Twist()
         tw.linear.x, tw.linear.y, tw.linear.z = v
+        tw.angular.z = wz
         point.velocities.append(tw)
     point.time_from_start = _duration(t_s)
     return point
@@ -117,12 +137,24 @@ def reference_to_msg(sample: ReferenceSample, frame_id: str = "world") -> MultiD
     msg.header.stamp = seconds_to_time(sample.t_ns * 1e-9)
     msg.header.frame_id = frame_id
     msg.joint_names = list(JOINTS)
-    yaws = sample.sole_yaws_rad
+    yaws, rates = sample.sole_yaws_rad, sample.sole_yaw_rates_radps
     msg.points = [
-        _point(sample.positions_now, sample.velocities_now, 0.0, _row(yaws, 0)),
-        _point(sample.positions_next, sample.velocities_next, sample.delta_s, _row(yaws, 1)),
+        _point(sample.positions_now, sample.velocities_now, 0.0, _row(yaws, 0), _row(rates, 0)),
+        _point(
+            sample.positions_next,
+            sample.velocities_next,
+            sample.delta_s,
+            _row(yaws, 1),
+            _row(rates, 1),
+        ),
     ] + [
-        _point(positions, velocities, (j + 2) * sample.delta_s, _row(yaws, j + 2))
+        _point(
+            positions,
+            velocities,
+            (j + 2) * sample.delta_s,
+            _row(yaws, j + 2),
+            _row(rates, j + 2),
+        )
         for j, (positions, velocities) in enumerate(sample.preview)
     ]
     return msg
@@ -135,7 +167,8 @@ def _row(yaws: np.ndarray | None, i: int) -> np.ndarray | None:
 def reference_to_cdr(sample: ReferenceSample, frame_id: str = "world") -> bytes:
     """The reference message of a sample, serialized directly (as reference_to_msg).
 
-    Without sole yaws (None or all 0) the bytes are those of before yaws existed.
+    Without sole yaws and yaw rates (None or all 0) the bytes are those of before yaws
+    existed.
     """
     delta_ns = seconds_to_ns(sample.delta_s)
     points = (
@@ -146,8 +179,9 @@ def reference_to_cdr(sample: ReferenceSample, frame_id: str = "world") -> bytes:
             for j, (positions, velocities) in enumerate(sample.preview)
         ),
     )
-    yaws = sample.sole_yaws_rad
-    if yaws is None or not np.any(yaws):
+    yaws, rates = sample.sole_yaws_rad, sample.sole_yaw_rates_radps
+    no_rates = rates is None or not np.any(rates)
+    if no_rates and (yaws is None or not np.any(yaws)):
         return encode_multidof(sample.t_ns, frame_id, JOINTS, points)
     w = CdrWriter()
     w.header(sample.t_ns, frame_id)
@@ -157,11 +191,11 @@ def reference_to_cdr(sample: ReferenceSample, frame_id: str = "world") -> bytes:
     w.u32(len(points))
     for i, (translations, velocities, from_start_ns) in enumerate(points):
         w.u32(len(JOINTS))
-        for (x, y, z), q in zip(translations.tolist(), _rotations(yaws[i])):
+        for (x, y, z), q in zip(translations.tolist(), _rotations(_row(yaws, i))):
             w.doubles((x, y, z, *q))
         w.u32(len(JOINTS))
-        for x, y, z in velocities.tolist():
-            w.doubles((x, y, z, 0.0, 0.0, 0.0))
+        for (x, y, z), wz in zip(velocities.tolist(), _angular_z(_row(rates, i))):
+            w.doubles((x, y, z, 0.0, 0.0, wz))
         w.u32(0)  # accelerations
         w.stamp_ns(from_start_ns)
     return w.getvalue()
@@ -190,14 +224,8 @@ def cdr_to_reference(data: bytes) -> ReferenceSample:
             r.pos += 48 * accelerations
         from_start = r.stamp_ns("points[].time_from_start")
         table = np.array(transforms, dtype=float).reshape(n, 7)
-        points.append(
-            (
-                table[:, :3],
-                np.array(velocities, dtype=float).reshape(m, 6)[:, :3],
-                from_start,
-                table[:, 3:],
-            )
-        )
+        twists = np.array(velocities, dtype=float).reshape(m, 6)
+        points.append((table[:, :3], twists[:, :3], from_start, table[:, 3:], twists[:, 3:]))
     return _sample(stamp, names, points, CdrError)
 
 
@@ -235,6 +263,10 @@ def msg_to_reference(msg: MultiDOFJointTrajectory) -> ReferenceSample:
                     ],
                     dtype=float,
                 ).reshape(-1, 4),
+                np.array(
+                    [[v.angular.x, v.angular.y, v.angular.z] for v in point.velocities],
+                    dtype=float,
+                ).reshape(-1, 3),
             )
         )
     return _sample(
@@ -252,13 +284,13 @@ _TABLES = ("transforms", "velocities")
 def _sample(
     stamp_ns: int,
     names: Sequence[str],
-    points: Sequence[tuple[np.ndarray, np.ndarray, int, np.ndarray]],
+    points: Sequence[tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]],
     error: type[MessageError],
 ) -> ReferenceSample:
     """The checked sample of a reference's joint names and points.
 
-    Each point: translations (n, 3), linear velocities (m, 3), time_from_start [ns] and
-    rotations (n, 4) as quaternions (x, y, z, w).
+    Each point: translations (n, 3), linear velocities (m, 3), time_from_start [ns],
+    rotations (n, 4) as quaternions (x, y, z, w) and angular velocities (m, 3).
 
     Raises:
         MessageError: (or `error`) as msg_to_reference.
@@ -272,7 +304,7 @@ def _sample(
             len(points),
             f"two points (t_k and t_k+1) and at most {MAX_POINTS - 2} of preview expected",
         )
-    for i, (translations, velocities, _, _) in enumerate(points):
+    for i, (translations, velocities, *_) in enumerate(points):
         for name, table in zip(_TABLES, (translations, velocities)):
             if len(table) != len(JOINTS):
                 raise error(
@@ -299,12 +331,45 @@ def _sample(
             )
     preview = tuple((tables[2 * j], tables[2 * j + 1]) for j in range(2, len(points)))
     return ReferenceSample(
-        stamp_ns, next_ns * 1e-9, *tables[:4], preview, _sole_yaws(points, error)
+        stamp_ns,
+        next_ns * 1e-9,
+        *tables[:4],
+        preview,
+        _sole_yaws(points, error),
+        _sole_yaw_rates(points, error),
     )
 
 
+def _sole_yaw_rates(
+    points: Sequence[tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]],
+    error: type[MessageError],
+) -> np.ndarray | None:
+    """The soles' yaw rates (len(points), 2) [rad/s]: their angular.z; None when all are 0.
+
+    Raises:
+        MessageError: (or `error`) a sole's angular velocity not finite or beyond
+            MAX_ABS_SI_VALUE, naming the point, the joint and the axis (the com's and zmp's
+            are not used).
+
+    """
+    angular = np.array([point[4][list(_SOLE_ROWS)] for point in points])  # (P, 2, 3)
+    if not angular.any():
+        return None
+    check_array(angular, f"{_KIND} points", error, _angular_field)
+    rates = angular[..., 2]
+    return rates.copy() if rates.any() else None
+
+
+def _angular_field(where: tuple[int, ...]) -> str:
+    """The field of entry (point, sole, axis) of the soles' angular velocities."""
+    point, sole, axis = where
+    row = _SOLE_ROWS[sole]
+    return f"{_KIND} points[{point}].velocities[{row}] ({JOINTS[row]}).angular.{'xyz'[axis]}"
+
+
 def _sole_yaws(
-    points: Sequence[tuple[np.ndarray, np.ndarray, int, np.ndarray]], error: type[MessageError]
+    points: Sequence[tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]],
+    error: type[MessageError],
 ) -> np.ndarray:
     """The soles' yaws (len(points), 2) [rad] of the points' rotations (zeros: identities).
 

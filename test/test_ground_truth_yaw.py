@@ -199,8 +199,9 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
     Every com_state is what GroundTruthState (the offline loop's mechanism) makes of the
     node's inputs in the bag (the ground truth of t_k, the reference and the adapted timing of
     t_{k-1}); each measurement keeps the CoM's offset from the support sole in that sole's
-    axes, put in the planned sole's axes; the state stays within millimetres of the offline
-    loop's walk (whose bridge samples the yaws with their rates, the graph's without).
+    axes, put in the planned sole's axes; the state stays within a millimetre of the offline
+    loop's walk (0.24 mm measured: both bridges sample the soles' yaws with their rates, which
+    the reference carries; 1.5 mm when it did not).
     """
     pytest.importorskip("mujoco")
     from ismpc_ros.sim import ground_truth_state
@@ -312,4 +313,4 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
         BodyWalkSettings(duration_s=duration, velocity_mps=(0.0, 0.0), yaw_rate_rad_s=rate)
     )
     assert not walk["fell"]
-    np.testing.assert_allclose(np.array(graph_states[:-1]), np.array(offline), atol=3e-3)
+    np.testing.assert_allclose(np.array(graph_states[:-1]), np.array(offline), atol=1e-3)

@@ -159,3 +159,29 @@ def test_the_demo_gives_the_twist_to_the_graph(tmp_path, monkeypatch):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["cmd_vel"] == [0.0, 0.0, 0.4]
     assert summary["recovered"] and summary["cycles_recorded"] == 60
+    # the reference carries each sole's yaw rate (its velocity's angular.z: the swing foot's at
+    # t_{k+1}, 0 on the ground); Simpson's rule over three consecutive references' rates gives
+    # the swing yaw's increment over their two periods (exact: the yaw is a cubic over them)
+    from msg_adapters.references import cdr_to_reference
+
+    with BagReader(bag) as reader:
+        samples = [
+            cdr_to_reference(record.message)
+            for record in reader.messages(["/reference"], decode=False)
+        ]
+    checked = 0
+    for first, middle, last in zip(samples, samples[1:], samples[2:]):
+        tables = [s.sole_yaw_rates_radps for s in (first, middle, last)]
+        if any(table is None for table in tables):
+            continue
+        assert all(np.array_equal(table[0], table[1]) for table in tables)
+        for sole in (0, 1):
+            rates = [table[1, sole] for table in tables]  # at t_{k-1}, t_k, t_{k+1}
+            if 0.0 in rates:
+                continue
+            assert all(table[1, 1 - sole] == 0.0 for table in tables)  # one foot turns
+            increment = last.sole_yaws_rad[1, sole] - middle.sole_yaws_rad[0, sole]
+            simpson = 2 * 0.05 / 6.0 * (rates[0] + 4.0 * rates[1] + rates[2])
+            assert simpson == pytest.approx(increment, abs=1e-9), last.t_ns
+            checked += 1
+    assert checked >= 15

@@ -298,6 +298,70 @@ def test_a_reference_without_yaws_keeps_its_bytes_and_decodes_to_zero_yaws():
         assert old.sole_yaw("l_sole") == 0.0 and decoded.sole_yaw("l_sole", "next") == 0.0
 
 
+@EXAMPLES
+@given(
+    rates=st.lists(st.floats(-5.0, 5.0), min_size=2 * 4, max_size=2 * 4),
+    preview=st.integers(0, 2),
+)
+def test_the_soles_yaw_rates_ride_in_their_angular_velocities_through_both_codecs(rates, preview):
+    rng = np.random.default_rng(len(rates) + preview)
+    tables = rng.uniform(-0.3, 0.3, size=(2 + preview, 2, 4, 3))
+    yaw_rates = np.array(rates[: 2 * (2 + preview)]).reshape(2 + preview, 2)
+    sample = ReferenceSample(
+        3_000_000_000,
+        0.05,
+        *tables[0],
+        *tables[1],
+        tuple((p, v) for p, v in tables[2:]),
+        rng.uniform(-3.0, 3.0, size=(2 + preview, 2)),
+        yaw_rates,
+    )
+    msg = reference_to_msg(sample)
+    assert [v.angular.z for v in msg.points[-1].velocities] == [0.0, 0.0, *yaw_rates[-1]]
+    for decoded in (
+        cdr_to_reference(reference_to_cdr(sample)),
+        msg_to_reference(msg),
+        msg_to_reference(deserialize_message(reference_to_cdr(sample), MultiDOFJointTrajectory)),
+        cdr_to_reference(serialize_message(msg)),
+    ):
+        if not yaw_rates.any():
+            assert decoded.sole_yaw_rates_radps is None  # none given
+            continue
+        np.testing.assert_array_equal(decoded.sole_yaw_rates_radps, yaw_rates)
+        np.testing.assert_allclose(decoded.sole_yaws_rad, sample.sole_yaws_rad, atol=1e-12)
+
+
+def test_zero_yaw_rates_are_none_given_and_keep_the_bytes():
+    tables = np.arange(48.0).reshape(4, 4, 3) * 0.01
+    old = ReferenceSample(1_000, 0.05, *tables)
+    zeros = ReferenceSample(1_000, 0.05, *tables, sole_yaw_rates_radps=np.zeros((2, 2)))
+    assert reference_to_cdr(zeros) == reference_to_cdr(old)
+    assert reference_to_msg(zeros) == reference_to_msg(old)
+    assert cdr_to_reference(reference_to_cdr(old)).sole_yaw_rates_radps is None
+    # rates without yaws (a foot turning back through 0) are written and read
+    turning = ReferenceSample(
+        1_000, 0.05, *tables, sole_yaw_rates_radps=np.array([[0.0, 0.4], [0.0, 0.5]])
+    )
+    decoded = cdr_to_reference(reference_to_cdr(turning))
+    np.testing.assert_array_equal(decoded.sole_yaw_rates_radps, [[0.0, 0.4], [0.0, 0.5]])
+    np.testing.assert_array_equal(decoded.sole_yaws_rad, np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, 1e12])
+def test_a_sole_yaw_rate_that_is_not_finite_is_refused_naming_it(value):
+    tables = np.arange(48.0).reshape(4, 4, 3) * 0.01
+    msg = reference_to_msg(ReferenceSample(1_000, 0.05, *tables))
+    msg.points[1].velocities[3].angular.z = value
+    field = r"points\[1\]\.velocities\[3\] \(r_sole\)\.angular\.z"
+    for decode in (msg_to_reference, lambda m: cdr_to_reference(serialize_message(m))):
+        with pytest.raises(MessageError, match=field):
+            decode(msg)
+    # the com's and the zmp's angular velocities are not used
+    msg = reference_to_msg(ReferenceSample(1_000, 0.05, *tables))
+    msg.points[0].velocities[0].angular.z = value
+    assert msg_to_reference(msg).sole_yaw_rates_radps is None
+
+
 @pytest.mark.parametrize("case", sorted(BAD_QUATERNIONS))
 def test_a_sole_rotation_that_is_no_yaw_is_refused_naming_it(case):
     q, reason = BAD_QUATERNIONS[case]

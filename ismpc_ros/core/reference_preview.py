@@ -47,7 +47,8 @@ class PreviewPoint:
     ``state`` is the LIP state (2, 3): rows x, y; columns CoM position [m], CoM velocity
     [m/s], ZMP position [m]. ``zmp_velocity_mps`` (2,) is the input held from this instant
     on. ``feet``/``feet_velocity`` map a side (+1 left, -1 right) to its (3,) position [m]
-    and velocity [m/s]; ``feet_yaw_rad`` to its sole's yaw about the world z axis [rad].
+    and velocity [m/s]; ``feet_yaw_rad`` to its sole's yaw about the world z axis [rad],
+    ``feet_yaw_rate_radps`` to that yaw's rate [rad/s] (the swing foot's; 0 on the ground).
     """
 
     t_s: float
@@ -56,6 +57,7 @@ class PreviewPoint:
     feet: dict[int, np.ndarray]
     feet_velocity: dict[int, np.ndarray]
     feet_yaw_rad: dict[int, float]
+    feet_yaw_rate_radps: dict[int, float]
 
 
 @functools.lru_cache(maxsize=8)
@@ -143,8 +145,10 @@ def preview_points(
             feet[-support] = foot.position.copy()
             yaws[-support] = foot.yaw_rad
         velocity = {side: np.zeros(3) for side in feet}
+        yaw_rate = dict.fromkeys(feet, 0.0)
         if stepping:
             velocity[-support] = foot.velocity.copy()
+            yaw_rate[-support] = float(foot.yaw_rate_rad_s)
         points.append(
             PreviewPoint(
                 t_from + delta,
@@ -153,6 +157,7 @@ def preview_points(
                 {side: p.copy() for side, p in feet.items()},
                 velocity,
                 dict(yaws),
+                yaw_rate,
             )
         )
     return points

@@ -352,6 +352,7 @@ class GaitGeneratorNode(ChainNode):
             check_reference(cfg, JOINTS, sample.positions_next, sample.velocities_next, support)
             check_footsteps(cfg, chosen, support)
             check_yaws(sample.sole_yaws_rad)
+            check_yaws(sample.sole_yaw_rates_radps, "sole_yaw_rates_radps")
         except IsmpcError as exc:
             self.publish_hold(stamp_ns, plan, f"output refused ({exc})")
             return
@@ -436,6 +437,12 @@ class GaitGeneratorNode(ChainNode):
                 vel_feet[RIGHT],
             ]
         )
+        # the soles' yaw rates as their velocities: the swing foot's of t_{k+1}, for both rows
+        rate = float(self.gait.swing.yaw_rate_rad_s)
+        rates = None
+        if rate != 0.0:
+            row = [rate if side == self.gait.swing_side else 0.0 for side in (LEFT, RIGHT)]
+            rates = np.array([row, row])
         return ReferenceSample(
             self.walk.ros_ns(stamp_ns),
             self.config.sampling_time_s,
@@ -444,6 +451,7 @@ class GaitGeneratorNode(ChainNode):
             nxt,
             v_next,
             sole_yaws_rad=np.vstack([yaws_now, self._sole_yaws()]),
+            sole_yaw_rates_radps=rates,
         )
 
     def _with_preview(self, sample, t, next_state, solution, plan, support) -> ReferenceSample:
@@ -457,6 +465,11 @@ class GaitGeneratorNode(ChainNode):
         z = self.config.com_height_m
         tables = []
         yaws = [sample.sole_yaws_rad] if sample.sole_yaws_rad is not None else []
+        rates = [
+            sample.sole_yaw_rates_radps
+            if sample.sole_yaw_rates_radps is not None
+            else np.zeros((2, 2))
+        ]
         for point in preview_points(
             self.config,
             t,
@@ -479,9 +492,18 @@ class GaitGeneratorNode(ChainNode):
             point_yaws = np.array(
                 [[point.feet_yaw_rad.get(LEFT, 0.0), point.feet_yaw_rad.get(RIGHT, 0.0)]]
             )
+            point_rates = np.array(
+                [
+                    [
+                        point.feet_yaw_rate_radps.get(LEFT, 0.0),
+                        point.feet_yaw_rate_radps.get(RIGHT, 0.0),
+                    ]
+                ]
+            )
             try:
                 check_reference(self.config, JOINTS, positions, velocities, support)
                 check_yaws(point_yaws)
+                check_yaws(point_rates, "sole_yaw_rates_radps")
             except IsmpcError as exc:
                 self.previews_dropped += 1
                 message = f"reference preview dropped ({exc})"
@@ -491,8 +513,13 @@ class GaitGeneratorNode(ChainNode):
                 return sample
             tables.append((positions, velocities))
             yaws.append(point_yaws)
+            rates.append(point_rates)
+        all_rates = np.vstack(rates)
         return replace(
-            sample, preview=tuple(tables), sole_yaws_rad=np.vstack(yaws) if yaws else None
+            sample,
+            preview=tuple(tables),
+            sole_yaws_rad=np.vstack(yaws) if yaws else None,
+            sole_yaw_rates_radps=all_rates if all_rates.any() else None,
         )
 
     def _hold_sample(self, stamp_ns: int) -> ReferenceSample:
@@ -586,15 +613,15 @@ class GaitGeneratorNode(ChainNode):
         )
 
 
-def check_yaws(yaws: np.ndarray | None) -> None:
-    """Raise unless every sole yaw of a reference is finite.
+def check_yaws(yaws: np.ndarray | None, field: str = "sole_yaws_rad") -> None:
+    """Raise unless every sole yaw (or yaw rate) of a reference is finite.
 
     Raises:
-        StateError: a yaw not finite (nothing non-finite leaves the node).
+        StateError: a value not finite (nothing non-finite leaves the node), naming `field`.
 
     """
     if yaws is not None and not np.isfinite(yaws).all():
-        raise StateError("sole_yaws_rad", yaws.tolist(), "not finite")
+        raise StateError(field, yaws.tolist(), "not finite")
 
 
 def main(args: list[str] | None = None) -> int:
