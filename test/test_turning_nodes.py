@@ -257,29 +257,41 @@ def test_a_rotated_region_is_published_as_the_rectangle_it_is_in_the_world():
 
 
 # --- references -------------------------------------------------------------------------------
-@EXAMPLES
-@given(
-    yaws=st.lists(st.floats(-math.pi, math.pi, exclude_min=True), min_size=2 * 4, max_size=2 * 4),
-    preview=st.integers(0, 2),
-)
-def test_the_soles_yaws_round_trip_through_both_codecs(yaws, preview):
-    rng = np.random.default_rng(len(yaws) + preview)
+def random_reference(preview: int, sole_yaws=None, sole_yaw_rates=None) -> ReferenceSample:
+    """A reference of random tables with `preview` preview points and these yaws and rates."""
+    rng = np.random.default_rng(preview + 7)
     tables = rng.uniform(-0.3, 0.3, size=(2 + preview, 2, 4, 3))
-    sole_yaws = np.array(yaws[: 2 * (2 + preview)]).reshape(2 + preview, 2)
-    sample = ReferenceSample(
+    return ReferenceSample(
         3_000_000_000,
         0.05,
         *tables[0],
         *tables[1],
         tuple((p, v) for p, v in tables[2:]),
         sole_yaws,
+        sole_yaw_rates,
     )
-    for decoded in (
+
+
+def both_codecs(sample: ReferenceSample) -> list[ReferenceSample]:
+    """The sample through each codec and each crossing of them, decoded."""
+    msg = reference_to_msg(sample)
+    return [
         cdr_to_reference(reference_to_cdr(sample)),
-        msg_to_reference(reference_to_msg(sample)),
+        msg_to_reference(msg),
         msg_to_reference(deserialize_message(reference_to_cdr(sample), MultiDOFJointTrajectory)),
-        cdr_to_reference(serialize_message(reference_to_msg(sample))),
-    ):
+        cdr_to_reference(serialize_message(msg)),
+    ]
+
+
+@EXAMPLES
+@given(
+    yaws=st.lists(st.floats(-math.pi, math.pi, exclude_min=True), min_size=2 * 4, max_size=2 * 4),
+    preview=st.integers(0, 2),
+)
+def test_the_soles_yaws_round_trip_through_both_codecs(yaws, preview):
+    sole_yaws = np.array(yaws[: 2 * (2 + preview)]).reshape(2 + preview, 2)
+    sample = random_reference(preview, sole_yaws)
+    for decoded in both_codecs(sample):
         np.testing.assert_allclose(decoded.sole_yaws_rad, sole_yaws, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(decoded.positions_next, sample.positions_next)
         assert decoded.sole_yaw("r_sole", "next") == pytest.approx(sole_yaws[1, 1], abs=1e-12)
@@ -304,26 +316,12 @@ def test_a_reference_without_yaws_keeps_its_bytes_and_decodes_to_zero_yaws():
     preview=st.integers(0, 2),
 )
 def test_the_soles_yaw_rates_ride_in_their_angular_velocities_through_both_codecs(rates, preview):
-    rng = np.random.default_rng(len(rates) + preview)
-    tables = rng.uniform(-0.3, 0.3, size=(2 + preview, 2, 4, 3))
     yaw_rates = np.array(rates[: 2 * (2 + preview)]).reshape(2 + preview, 2)
-    sample = ReferenceSample(
-        3_000_000_000,
-        0.05,
-        *tables[0],
-        *tables[1],
-        tuple((p, v) for p, v in tables[2:]),
-        rng.uniform(-3.0, 3.0, size=(2 + preview, 2)),
-        yaw_rates,
-    )
+    yaws = np.random.default_rng(preview).uniform(-3.0, 3.0, size=(2 + preview, 2))
+    sample = random_reference(preview, yaws, yaw_rates)
     msg = reference_to_msg(sample)
     assert [v.angular.z for v in msg.points[-1].velocities] == [0.0, 0.0, *yaw_rates[-1]]
-    for decoded in (
-        cdr_to_reference(reference_to_cdr(sample)),
-        msg_to_reference(msg),
-        msg_to_reference(deserialize_message(reference_to_cdr(sample), MultiDOFJointTrajectory)),
-        cdr_to_reference(serialize_message(msg)),
-    ):
+    for decoded in both_codecs(sample):
         if not yaw_rates.any():
             assert decoded.sole_yaw_rates_radps is None  # none given
             continue
