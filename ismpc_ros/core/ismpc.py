@@ -174,6 +174,8 @@ class IsMpc:
         self._coupled: _CoupledStructure | None = None  # built at the first turning plan
         self._turned: tuple[FootstepPlan, FootstepPlan, float] | None = None
         self._yaw_kind: tuple[FootstepPlan, float | None] | None = None
+        #: the last plan prepare built everything for, and its cache
+        self._prepared: tuple[FootstepPlan, _PlanCache] | None = None
         n = c + max_footsteps
         m = 1 + c + max_footsteps
         a = np.zeros((m, n))
@@ -224,6 +226,10 @@ class IsMpc:
         then costs about what the others do. Another plan given to solve is prepared there, as
         before; only one plan is kept prepared.
         """
+        prepared = self._prepared
+        if prepared is not None and prepared[0] is plan and prepared[1] is self._cache:
+            return  # its cache is still the one in use: nothing to build
+        given = plan
         kind = 0.0 if plan.yaws_in_world_rad is None else self._kind_of(plan)
         if kind is not None and kind != 0.0:
             plan = self._turned_plan(plan, kind)
@@ -243,6 +249,7 @@ class IsMpc:
             turning = cache.turning(self)
             for f_in in {min(max(first - 1, 0), self._capacity) for first in firsts}:
                 turning.kinematic_bounds(f_in)
+        self._prepared = (given, cache)
 
     def _kind_of(self, plan: FootstepPlan) -> float | None:
         """common_yaw of the plan, memoized for the last plan object given."""
