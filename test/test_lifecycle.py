@@ -614,3 +614,60 @@ def test_the_supervisor_stops_the_walk_when_the_plan_node_is_managed():
         parse_args(["a", "--stop-timeout", "0"])
     assert beside("/robot/footstep_plan_node", "walk_stop") == "/robot/walk_stop"
     assert beside("footstep_plan_node", "walk_state") == "walk_state"
+
+
+class DroppingClient:
+    """A get_state client whose first `drops` requests are never answered (a lost reply)."""
+
+    srv_name = "/fake/get_state"
+
+    def __init__(self, drops: int) -> None:
+        from rclpy.task import Future
+
+        self.future_type = Future
+        self.drops = drops
+        self.requests = 0
+        self.removed = 0
+
+    def service_is_ready(self) -> bool:
+        return True
+
+    def call_async(self, request):
+        from lifecycle_msgs.msg import State
+        from lifecycle_msgs.srv import GetState
+
+        self.requests += 1
+        future = self.future_type()
+        if self.requests > self.drops:
+            future.set_result(GetState.Response(current_state=State(label="inactive")))
+        return future
+
+    def remove_pending_request(self, future) -> None:
+        self.removed += 1
+
+
+class IdleExecutor:
+    """spin_once that only lets the (monotonic) time pass."""
+
+    def spin_once(self, timeout_sec: float) -> None:
+        time.sleep(min(timeout_sec, 0.01))
+
+
+@pytest.mark.parametrize("drops", [0, 1, 3])
+def test_a_state_query_whose_reply_is_lost_is_asked_again(drops, monkeypatch):
+    # Fast DDS can take a first request before the client's reply reader is matched and drop
+    # the reply: get_state (which changes nothing) is asked again, a transition never is
+    from ismpc_ros.tools import supervisor as module
+
+    monkeypatch.setattr(module, "GET_STATE_RESEND_S", 0.02)
+    supervisor = module.Supervisor.__new__(module.Supervisor)
+    supervisor.timeout_s, supervisor.executor, supervisor.resent = 5.0, IdleExecutor(), 0
+    client = DroppingClient(drops)
+    supervisor._get = {"plan": client}
+    assert supervisor.state("plan") == "inactive"
+    assert client.requests == drops + 1 and supervisor.resent == drops == client.removed
+    # a request never answered still ends at the timeout, naming it
+    supervisor.timeout_s = 0.1
+    supervisor._get = {"plan": DroppingClient(10**6)}
+    with pytest.raises(module.TransitionError, match="plan: no answer to get_state within 0.1 s"):
+        supervisor.state("plan")

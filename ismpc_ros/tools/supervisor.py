@@ -58,6 +58,8 @@ from ismpc_ros.nodes.walk_clock import WALK_STOP_TOPIC
 #: seconds to wait for the services, and for each answer, unless told (the bridge's
 #: deactivate takes its stiffness_ramp_s, 1 s by default, plus at most 0.5 s)
 DEFAULT_TIMEOUT_S = 30.0
+#: how long a get_state request goes unanswered before it is asked again [s] (see Supervisor.state)
+GET_STATE_RESEND_S = 1.0
 #: seconds the walk is given to land and stand after walk_stop, unless told (a step, the
 #: closing step and the standing ramp: about 2 s for NAO and HRP-4, more on a loaded machine)
 DEFAULT_STOP_TIMEOUT_S = 10.0
@@ -139,6 +141,8 @@ class Supervisor:
         )
         self.stop_walk_first = self.plan_node is not None if stop_walk is None else stop_walk
         self.stop_timeout_s = float(stop_timeout_s)
+        #: get_state requests asked again for want of an answer (see state)
+        self.resent = 0
         if executor is None:
             executor = SingleThreadedExecutor(context=node.context)
             executor.add_node(node)
@@ -178,8 +182,16 @@ class Supervisor:
             self.executor.spin_once(timeout_sec=0.05)
 
     def state(self, name: str) -> str:
-        """The node's current state label (unconfigured, inactive, active, finalized, ...)."""
-        response = self._call(name, self._get[name], GetState.Request(), "get_state")
+        """The node's current state label (unconfigured, inactive, active, finalized, ...).
+
+        The query is asked again every GET_STATE_RESEND_S without an answer (it changes
+        nothing): Fast DDS may take a first request before the client's reply reader is
+        matched, and then drops the reply ("failed to send response (timeout)" in the node's
+        log), which a single request would wait out to the timeout.
+        """
+        response = self._call(
+            name, self._get[name], GetState.Request(), "get_state", GET_STATE_RESEND_S
+        )
         return response.current_state.label
 
     def transition(self, name: str, transition: str) -> bool:
@@ -379,16 +391,30 @@ class Supervisor:
         if failures:
             raise failures[0]
 
-    def _call(self, name: str, client: Any, request: Any, what: str) -> Any:
-        """One service call, waited for at most the timeout (spinning the node meanwhile)."""
+    def _call(
+        self, name: str, client: Any, request: Any, what: str, resend_s: float | None = None
+    ) -> Any:
+        """One service call, waited for at most the timeout (spinning the node meanwhile).
+
+        resend_s: for a request that changes nothing, ask again after that long without an
+        answer (the earlier request dropped: its late answer is not waited for).
+        """
         if not client.service_is_ready():
             raise NodeGone(f"{name} is gone (no {client.srv_name} service)")
         future = client.call_async(request)
-        deadline = time.monotonic() + self.timeout_s
+        now = time.monotonic()
+        deadline = now + self.timeout_s
+        resend_at = None if resend_s is None else now + resend_s
         while not future.done():
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 client.remove_pending_request(future)
                 raise TransitionError(f"{name}: no answer to {what} within {self.timeout_s:g} s")
+            if resend_at is not None and now > resend_at:
+                client.remove_pending_request(future)
+                future = client.call_async(request)
+                resend_at = now + resend_s
+                self.resent += 1
             if not client.service_is_ready():
                 client.remove_pending_request(future)
                 raise NodeGone(f"{name} went away during {what}")
