@@ -503,3 +503,19 @@ def needs_public_nao_urdf(test):
     return pytest.mark.skipif(
         not PUBLIC_NAO_URDF.is_file(), reason=f"{PUBLIC_NAO_URDF} not found"
     )(test)
+
+
+def body_graph_run(out_dir: Path, domain_id: int, duration_s: float, **kwargs: Any):
+    """A lock-step GraphRun of the node graph on the MuJoCo NAO body (kwargs: its other fields)."""
+    from ismpc_ros.tools.graph import GraphRun
+
+    return GraphRun(
+        robot="nao",
+        plant="mujoco",
+        duration_s=duration_s,
+        real_time_factor=0.0,
+        out_dir=out_dir,
+        domain_id=domain_id,
+        timeout_s=240.0,
+        **kwargs,
+    )

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from factories import body_graph_run
 
 from ismpc_ros.core.footsteps import LEFT, RIGHT
 from ismpc_ros.core.state_feedback import ObserverConfig
@@ -207,7 +208,7 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
     from ismpc_ros.sim import ground_truth_state
     from ismpc_ros.sim.body_loop import BodyWalkSettings, run_body_walk
     from ismpc_ros.tools.bag import BagReader
-    from ismpc_ros.tools.graph import GraphRun, analyze_bag, run_graph
+    from ismpc_ros.tools.graph import analyze_bag, run_graph
     from msg_adapters.cdr import decode_path
     from msg_adapters.plans import cdr_to_plan
     from msg_adapters.references import JOINTS, cdr_to_reference
@@ -216,16 +217,8 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
     duration, rate = 3.0, 0.4
     config = load_robot("nao")
     delta_ns = round(config.sampling_time_s * 1e9)
-    run = GraphRun(
-        robot="nao",
-        plant="mujoco",
-        duration_s=duration,
-        real_time_factor=0.0,
-        out_dir=tmp_path,
-        domain_id=9,
-        timeout_s=240.0,
-        state_source="ground_truth",
-        cmd_vel=(0.0, 0.0, rate),
+    run = body_graph_run(
+        tmp_path, 9, duration, state_source="ground_truth", cmd_vel=(0.0, 0.0, rate)
     )
     result = run_graph(run)
     diagnostics = analyze_bag(result["bag"], config.eta)["diagnostics"]

@@ -20,10 +20,11 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from factories import body_graph_run  # noqa: E402
+
 from ismpc_ros.robots import get_robot, load_robot  # noqa: E402
 from ismpc_ros.sim.body_loop import standing_posture  # noqa: E402
 from ismpc_ros.tools.graph import (  # noqa: E402
-    GraphRun,
     analyze_bag,
     executable_command,
     graph_environment,
@@ -258,16 +259,7 @@ def graph_and_offline(tmp_path, state_source: str, duration: float = 3.0):
     from ismpc_ros.sim.body_loop import BodyWalkSettings, run_body_walk
     from ismpc_ros.tools.bag import BagReader
 
-    run = GraphRun(
-        robot="nao",
-        plant="mujoco",
-        duration_s=duration,
-        real_time_factor=0.0,
-        out_dir=tmp_path,
-        domain_id=next(_DOMAINS),
-        timeout_s=240.0,
-        state_source=state_source,
-    )
+    run = body_graph_run(tmp_path, next(_DOMAINS), duration, state_source=state_source)
     result = run_graph(run)
     analysis = analyze_bag(result["bag"], load_robot("nao").eta)
     sim = analysis["diagnostics"]["ismpc_ros: nao_sim_node"]

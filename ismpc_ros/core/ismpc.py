@@ -221,10 +221,10 @@ class IsMpc:
 
         The plan cache with its anticipative-tail sums and, for a plan with yaws, its kind
         and either the rotated plan's cache (one common yaw) or the coupled QP's per-plan data
-        (different yaws) with their kinematic bounds for every F. The gait generator node calls
-        it when the candidate timing comes, while the STA node works on it: a landing tick
-        then costs about what the others do. Another plan given to solve is prepared there, as
-        before; only one plan is kept prepared.
+        (different yaws) with the kinematic bounds of the F its ticks meet. The gait generator
+        node calls it when the candidate timing comes, while the STA node works on it: a
+        landing tick then costs about what the others do. Another plan given to solve is
+        prepared there, as before; only one plan is kept prepared.
         """
         prepared = self._prepared
         if prepared is not None and prepared[0] is plan and prepared[1] is self._cache:

@@ -83,7 +83,7 @@ def bench_ismpc(
         build.append(record["qp_build_time_s"])
         solve.append(record["qp_solve_time_s"])
         total.append(record["qp_build_time_s"] + record["qp_solve_time_s"])
-        prepare.append(record.get("prepare_time_s", 0.0))
+        prepare.append(record["prepare_time_s"])
         with_prepare.append(total[-1] + prepare[-1])
         solution = loop.last_solution
         if solution is not None:
@@ -256,11 +256,7 @@ def format_report(report: dict[str, Any]) -> str:
                 f"{row['build']['median_us']:>9.1f}us{row['solve']['median_us']:>9.1f}us"
                 f"{row['total']['median_us']:>9.1f}us{row['total']['p99_us']:>9.1f}us"
                 f"{cpu_text}{ratio:>7.2f}x{ratio_p99:>7.2f}x{cpu_ratio}"
-                + (
-                    f"{row['prepare']['p99_us']:>9.1f}us{row['with_prepare']['p99_us']:>9.1f}us"
-                    if "prepare" in row
-                    else f"{'-':>22}"
-                )
+                + f"{row['prepare']['p99_us']:>9.1f}us{row['with_prepare']['p99_us']:>9.1f}us"
                 + (f"  ({row['failures']} failures)" if row["failures"] else "")
             )
         lines.append(
