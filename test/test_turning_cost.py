@@ -60,14 +60,22 @@ def walk_ticks(robot: str, walk: str, seconds: float = 4.0) -> tuple:
 def reference_problem(mpc: IsMpc, t: float, plan: FootstepPlan, state: np.ndarray):
     """The coupled QP at t, written out from doc/turning.md without IsMpc's caches.
 
-    Returns (hessian diagonal, f, A, lower, upper): variables ZMP velocities x, y (C each),
-    footsteps x, y (cap each, relative to footstep 0); rows: the stability equalities x, y,
-    the ZMP rows along the region's first axis, along its second, the kinematic rows along
-    the previous footstep's x axis, along its y axis.
+    Returns (hessian diagonal, f, A, lower, upper): variables per axis, x then y, its ZMP
+    velocities (C) and footsteps (cap, relative to footstep 0); rows: the stability
+    equalities x, y, the ZMP rows along the region's first axis, along its second, the
+    kinematic rows along the previous footstep's x axis, along its y axis.
     """
     cfg = mpc.config
     c, cap, delta = cfg.horizon_steps, mpc.max_footsteps, cfg.sampling_time_s
     n, m = 2 * c + 2 * cap, 2 + 2 * c + 2 * cap
+    columns = c + cap  # per axis: velocity i at axis * columns + i, then footstep j
+
+    def velocity(axis: int, i: int) -> int:
+        return axis * columns + i
+
+    def footstep(axis: int, j: int) -> int:
+        return axis * columns + c + j
+
     pos = plan.positions_in_world.tolist()
     yaws = plan.yaws_rad.tolist()
     landing = plan.landing_times_s.tolist()
@@ -88,7 +96,7 @@ def reference_problem(mpc: IsMpc, t: float, plan: FootstepPlan, state: np.ndarra
     tail = mpc.anticipative_tail(t, plan)
     decay = math.exp(-eta * c * delta)
     for axis in range(2):
-        a[axis, axis * c : (axis + 1) * c] = mpc.stability_row
+        a[axis, velocity(axis, 0) : velocity(axis, c)] = mpc.stability_row
         value = (float(state[axis, 0]) + float(state[axis, 1]) / eta - o[axis] - tail[axis]) + o[
             axis
         ] * decay
@@ -108,15 +116,15 @@ def reference_problem(mpc: IsMpc, t: float, plan: FootstepPlan, state: np.ndarra
         for axis, (qx, qy) in enumerate(((mc, ms), (-ms, mc))):
             row = 2 + axis * c + k
             for i in range(k + 1):
-                a[row, i] = qx * delta
-                a[row, c + i] = qy * delta
+                a[row, velocity(0, i)] = qx * delta
+                a[row, velocity(1, i)] = qy * delta
             # M^T (o + L Xdot - c_k) with c_k = sum_r w_r p_r, p_r = origin + x'_r if variable
             const_x = o[0]
             const_y = o[1]
             for r, w in weights.items():
                 if r >= 2:
-                    a[row, 2 * c + r - 2] -= qx * w
-                    a[row, 2 * c + cap + r - 2] -= qy * w
+                    a[row, footstep(0, r - 2)] -= qx * w
+                    a[row, footstep(1, r - 2)] -= qy * w
                     const_x -= w * origin[0]
                     const_y -= w * origin[1]
                 else:
@@ -137,11 +145,11 @@ def reference_problem(mpc: IsMpc, t: float, plan: FootstepPlan, state: np.ndarra
         cp, sp = math.cos(yaws[min(r - 1, rows - 1)]), math.sin(yaws[min(r - 1, rows - 1)])
         for axis, (qx, qy) in enumerate(((cp, sp), (-sp, cp))):
             row = kin + axis * cap + j
-            a[row, 2 * c + j] = qx
-            a[row, 2 * c + cap + j] = qy
+            a[row, footstep(0, j)] = qx
+            a[row, footstep(1, j)] = qy
             if j:
-                a[row, 2 * c + j - 1] = -qx
-                a[row, 2 * c + cap + j - 1] = -qy
+                a[row, footstep(0, j - 1)] = -qx
+                a[row, footstep(1, j - 1)] = -qy
             if j >= f_in:
                 lower[row], upper[row] = -INFINITE_BOUND, INFINITE_BOUND
             elif r == standing:
@@ -154,19 +162,19 @@ def reference_problem(mpc: IsMpc, t: float, plan: FootstepPlan, state: np.ndarra
 
     # cost ||Xdot||^2 + mu ||X_f - X_f_hat||^2 (targets beyond the plan: its last footstep)
     mu = cfg.footstep_weight
-    hessian = np.array([2.0] * (2 * c) + [2.0 * mu] * (2 * cap))
+    hessian = np.array(([2.0] * c + [2.0 * mu] * cap) * 2)
     f = np.zeros(n)
     for j in range(cap):
         target = pos[min(j + 2, rows - 1)]
-        f[2 * c + j] = -2.0 * mu * (target[0] - origin[0])
-        f[2 * c + cap + j] = -2.0 * mu * (target[1] - origin[1])
+        f[footstep(0, j)] = -2.0 * mu * (target[0] - origin[0])
+        f[footstep(1, j)] = -2.0 * mu * (target[1] - origin[1])
     return hessian, f, a, lower, upper
 
 
 def stacked(solution, c: int) -> np.ndarray:
-    """The coupled QP's variables (x, y ZMP velocities, x, y footsteps) of an MpcSolution."""
+    """The coupled QP's variables (per axis, x then y: ZMP velocities, footsteps)."""
     sx, sy = solution._solutions
-    return np.concatenate([sx[:c], sy[:c], sx[c:], sy[c:]])
+    return np.concatenate([sx, sy])
 
 
 @pytest.mark.parametrize("robot", ROBOTS)

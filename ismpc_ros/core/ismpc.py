@@ -437,8 +437,10 @@ class IsMpc:
             structure = self._coupled = _CoupledStructure(self)
         turning = cache.turning(self)
 
-        # sigma_j at the samples, as build computes them
-        block = cache.sigma_block
+        # sigma_j at the samples, as build computes them, behind a column of ones
+        ramps = turning.ramps
+        sigma_with_one = structure.sigma_with_one[:, : ramps.shape[0]]
+        block = sigma_with_one[:, 1:]
         np.subtract(self._samples_column, cache.starts - t_s, out=block)
         np.multiply(block, cache.inv_width, out=block)
         np.minimum(block, 1.0, out=block)
@@ -447,35 +449,26 @@ class IsMpc:
         # one product gives, per sample, M^T = [[mc, ms], [-ms, mc]] (M = (1 - sigma) R_{j-1}
         # + sigma R_j: sigma-weighted sums of the footsteps' cos and sin), the region center
         # relative to the ZMP but for the footstep variables' share, and that share's
-        # weights negated, W'_j = sigma_{j+1} - sigma_j (footstep variable j is footstep j + 1)
+        # weights negated, W'_j = sigma_{j+1} - sigma_j (footstep variable j is footstep j + 1);
+        # its first row (times the ones column) is the constant term
         ox, oy = float(state[0, 2]), float(state[1, 2])
         (px0, py0), _ = cache.realized
-        first = turning.first
-        first[4] = px0 - ox
-        first[5] = py0 - oy
-        rows = structure.rows
-        np.matmul(block, turning.ramps, out=rows)
-        rows += first
+        ramps[0, 4] = px0 - ox
+        ramps[0, 5] = py0 - oy
+        np.matmul(sigma_with_one, ramps, out=structure.rows)
 
-        # ZMP rows: M^T (z_k - o - c_k), z_k - o = L Xdot, c_k's footstep share -W' X_f. The
-        # velocity blocks are [[mc L, ms L], [-ms L, mc L]]: two products, a copy and a
-        # negation (cheaper than one broadcast product over the four); the footstep blocks,
-        # small, in one product through their 4-D view (row axis, sample, column axis, column)
-        tril = structure.tril
-        np.multiply(structure.cos_column, tril, out=structure.velocity_11)
-        np.multiply(structure.sin_column, tril, out=structure.velocity_12)
-        np.copyto(structure.velocity_22, structure.velocity_11)
-        np.negative(structure.velocity_12, out=structure.velocity_21)
-        np.multiply(
-            structure.rotation_t[:, :, :, None],
-            structure.minus_weights[None, :, None, :],
-            out=structure.zmp_footstep_block,
-        )
+        # ZMP rows: M^T (z_k - o - c_k), z_k - o = L Xdot, c_k's footstep share -W' X_f: with
+        # each axis' columns together (velocities, then footsteps), every entry of the ZMP
+        # rows is M^T[r, q] at its sample times [L | W'][k, column]: one product over a 4-D
+        # view (row axis, sample, column axis, column)
+        np.copyto(structure.weights_in_g, structure.minus_weights)
+        np.multiply(structure.rotation_4d, structure.g_4d, out=structure.zmp_block)
         # bounds M^T c_k -+ s^2 d_z / 2 (M^T M = s^2 I)
         center, half, scale2 = structure.center, structure.half, structure.scale2
         np.einsum("krj,kj->rk", structure.rotation, structure.center_rows, out=center)
-        rotation_rows = structure.rows[:, :2]  # (mc, ms): s^2 = mc^2 + ms^2
-        np.einsum("kj,kj->k", rotation_rows, rotation_rows, out=scale2)
+        cos_sin, squares = structure.cos_sin, structure.squares  # s^2 = mc^2 + ms^2
+        np.multiply(cos_sin, cos_sin, out=squares)
+        np.add(structure.cos_squared, structure.sin_squared, out=scale2)
         np.multiply(structure.half_zmp, scale2, out=half)
         bounds = structure.bounds
         np.subtract(center, half, out=structure.zmp_lower)
@@ -522,10 +515,7 @@ class IsMpc:
             structure.remember(t_s, cache.landings)
             c, cap = self._c, self._capacity
             x = result.x
-            solutions = (
-                np.concatenate([x[:c], x[2 * c : 2 * c + cap]]),
-                np.concatenate([x[c : 2 * c], x[2 * c + cap :]]),
-            )
+            solutions = (x[: c + cap], x[c + cap :])  # each axis' variables together
         else:
             structure.forget()
         return MpcSolution(
@@ -556,8 +546,9 @@ def common_yaw(plan: FootstepPlan) -> float | None:
 class CoupledProblem(NamedTuple):
     """The coupled QP of a turning plan: min 1/2 x'Hx + f'x, lower <= A x <= upper.
 
-    x = (ZMP velocities x (C), y (C) [m/s], footsteps x (cap), y (cap) relative to
-    `footstep_origin_m` [m]); rows: the x and y stability equalities, the ZMP rows along the
+    x = (ZMP velocities x (C) [m/s], footsteps x (cap) [m], ZMP velocities y (C), footsteps y
+    (cap); footsteps relative to `footstep_origin_m`): each axis' variables as its per-axis QP
+    has them. Rows: the x and y stability equalities, the ZMP rows along the
     region's first axis (C), along its second (C), the kinematic rows along the previous
     footstep's x axis (cap), along its y axis (cap). The ZMP rows are relative to `zmp_origin_m`.
     """
@@ -574,25 +565,27 @@ class _CoupledStructure:
     """The coupled QP's matrix, bounds, views of their blocks and backend (built once).
 
     Rows: 2 stability equalities, the ZMP rows along the region's first axis (C) and second
-    axis (C), the kinematic rows (2 cap). Columns: ZMP velocities x, y (C each), footsteps x, y
-    (cap each). The ZMP rows' blocks are written each tick through 4-D views (row axis, sample,
-    column axis, column) so that one product fills both axes; the stability rows never change
-    and the kinematic rows change with the plan only.
+    axis (C), the kinematic rows (2 cap). Columns: per axis (x, then y) its ZMP velocities (C)
+    and footsteps (cap), as in the per-axis QPs. The ZMP rows are written each tick through
+    one 4-D view (row axis, sample, column axis, column), so that one product fills both axes;
+    the stability rows never change and the kinematic rows change with the plan only.
     """
 
     def __init__(self, mpc: IsMpc) -> None:
         c, cap = mpc._c, mpc._capacity
-        n = 2 * c + 2 * cap
+        width = c + cap  # one axis' columns
+        n = 2 * width
         m = 2 + 2 * c + 2 * cap
         a = np.zeros((m, n))
         a[0, :c] = mpc.stability_row
-        a[1, c : 2 * c] = mpc.stability_row
+        a[1, width : width + c] = mpc.stability_row
         self.a = a
-        zmp, first, second = slice(2, 2 + 2 * c), slice(2, 2 + c), slice(2 + c, 2 + 2 * c)
-        self.velocity_11, self.velocity_12 = a[first, :c], a[first, c : 2 * c]
-        self.velocity_21, self.velocity_22 = a[second, :c], a[second, c : 2 * c]
-        self.zmp_footstep_block = _view(a[zmp, 2 * c :], (2, c, 2, cap))
-        self.tril = mpc._delta * np.tril(np.ones((c, c)))
+        zmp = slice(2, 2 + 2 * c)
+        self.zmp_block = _view(a[zmp], (2, c, 2, width))
+        #: per sample k: [L | W'] (L = delta tril: ZMP from the velocities; W' set per tick)
+        self.g = np.zeros((c, width))
+        self.g[:, :c] = mpc._delta * np.tril(np.ones((c, c)))
+        self.weights_in_g = self.g[:, c:]
         #: lower (row 0) and upper (row 1) bounds of every row
         self.bounds = np.zeros((2, m))
         zmp_bounds = _view(self.bounds[:, zmp], (2, 2, c))
@@ -602,37 +595,43 @@ class _CoupledStructure:
         #: footstep variables' share, relative to the ZMP, and that share's weights negated
         self.rows = np.zeros((c, 6 + cap))
         self.rotation = _view(self.rows[:, :4], (c, 2, 2))
-        self.rotation_t = self.rotation.transpose(1, 0, 2)
-        self.cos_column, self.sin_column = self.rows[:, 0:1], self.rows[:, 1:2]
+        #: M^T[r, q] of sample k at [r, k, q, None], [L | W'] at [None, k, None, column]
+        self.rotation_4d = self.rotation.transpose(1, 0, 2)[:, :, :, None]
+        self.g_4d = self.g[None, :, None, :]
         self.center_rows = self.rows[:, 4:6]
         self.minus_weights = self.rows[:, 6:]
+        self.cos_sin = self.rows[:, :2]  # (mc, ms)
+        self.squares = np.zeros((c, 2))
+        self.cos_squared, self.sin_squared = self.squares[:, 0], self.squares[:, 1]
+        #: per sample: 1, then sigma_j (the constant row and the ramps of _TurningData.ramps)
+        self.sigma_with_one = np.zeros((c, cap + 3))
+        self.sigma_with_one[:, 0] = 1.0
         self.center = np.zeros((2, c))
         self.half = np.zeros((2, c))
         self.scale2 = np.zeros(c)
         self.half_zmp = mpc._half_zmp.copy()  # (2, 1)
-        hessian = 2.0 * np.concatenate(
-            [np.ones(2 * c), np.full(2 * cap, mpc.config.footstep_weight)]
-        )
+        axis = np.concatenate([np.ones(c), np.full(cap, mpc.config.footstep_weight)])
+        hessian = 2.0 * np.concatenate([axis, axis])
         self.backend = make_backend(mpc.backend_name, hessian, m, num_equalities=2)
         #: the turning data whose kinematic block A holds
         self.kinematics_of: _TurningData | None = None
         # the kinematic block's entries (the rest of it is zero for every plan): per footstep
         # variable j, the rows (j, cap + j) of footstep j + 1 read in footstep j's frame
         rows, cols = [], []
-        kin, col = 2 + 2 * c, 2 * c
+        kin, col_x, col_y = 2 + 2 * c, c, width + c
         for j in range(cap):
-            for r, q in ((kin + j, col + j), (kin + j, col + cap + j)):
+            for r, q in ((kin + j, col_x + j), (kin + j, col_y + j)):
                 rows.append(r)
                 cols.append(q)
-            for r, q in ((kin + cap + j, col + j), (kin + cap + j, col + cap + j)):
+            for r, q in ((kin + cap + j, col_x + j), (kin + cap + j, col_y + j)):
                 rows.append(r)
                 cols.append(q)
             if j:
                 for r, q in (
-                    (kin + j, col + j - 1),
-                    (kin + j, col + cap + j - 1),
-                    (kin + cap + j, col + j - 1),
-                    (kin + cap + j, col + cap + j - 1),
+                    (kin + j, col_x + j - 1),
+                    (kin + j, col_y + j - 1),
+                    (kin + cap + j, col_x + j - 1),
+                    (kin + cap + j, col_y + j - 1),
                 ):
                     rows.append(r)
                     cols.append(q)
@@ -645,7 +644,6 @@ class _CoupledStructure:
         self._moves: dict[tuple[int, int, int], np.ndarray] = {}
         self._guess = np.zeros(m, dtype=np.int32)
         self._weight_columns: dict[int, list[list[float]]] = {}
-        self.zero_velocities = np.zeros(2 * c)
 
     def weight_columns(self, k: int) -> list[list[float]]:
         """Per ramp i < k, the weights' columns of _TurningData.ramps (memoized per k)."""
@@ -730,25 +728,27 @@ class _TurningData:
 
     def __init__(self, plan: FootstepPlan, cache: _PlanCache, mpc: IsMpc) -> None:
         # built at every landing of a turning walk: small Python lists, one array each
-        c, cap = mpc._c, mpc._capacity
+        cap = mpc._capacity
         structure = mpc._coupled
         yaws = plan.yaws_rad.tolist()
         k = cache.sigma_block.shape[1]  # ramps 0..k-1, from footstep row i to row i + 1
         used = yaws[: max(k, cap) + 1]  # the rows the ramps and the kinematic rows read
         cos = [math.cos(y) for y in used]
         sin = [math.sin(y) for y in used]
-        # the rows of _CoupledStructure.rows at a sample: first + sum_i sigma_i ramps_i (see
-        # build_coupled); the center columns: sigma_0 (x^0 - x^{-1}), the rest set per tick;
+        # the rows of _CoupledStructure.rows at a sample: the constant row + sum_i sigma_i
+        # ramps_i (see build_coupled); the center columns: sigma_0 (x^0 - x^{-1}) and the
+        # constant row's (x^{-1} - o, set per tick);
         # the weights' columns: W'_j = sigma_{j+2} - sigma_{j+1} (ramps beyond k are 0)
         weights = structure.weight_columns(k)
-        flat: list[float] = []
+        # row 0: the constant term (cos, sin of footstep -1; its center columns set per tick)
+        flat: list[float] = [cos[0], sin[0], -sin[0], cos[0], 0.0, 0.0] + [0.0] * cap
         for i in range(k):
             dc, ds = cos[i + 1] - cos[i], sin[i + 1] - sin[i]
             flat += (dc, ds, -ds, dc, 0.0, 0.0)
             flat += weights[i]
-        flat[4], flat[5] = cache.increments[0]
-        self.ramps = np.array(flat).reshape(k, 6 + cap)
-        self.first = np.array([cos[0], sin[0], -sin[0], cos[0], 0.0, 0.0] + [0.0] * cap)
+        flat[10 + cap], flat[11 + cap] = cache.increments[0]  # ramp 0's center columns
+        #: (1 + k, 6 + cap): the constant row, then ramp i's row (times sigma_i)
+        self.ramps = np.array(flat).reshape(k + 1, 6 + cap)
         # kinematic rows: footstep j (variable j - 1) in the frame of footstep j - 1 (row j)
         last = len(yaws) - 1
         values: list[float] = []
@@ -777,7 +777,7 @@ class _TurningData:
         self._kin_bounds = np.array([lower, upper])
         self._kin_by_f_in: dict[int, np.ndarray] = {}
         self._cap = cap
-        self.f = np.concatenate((structure.zero_velocities, cache.f[0][c:], cache.f[1][c:]))
+        self.f = cache.f.reshape(-1)  # the per-axis linear costs, x then y
 
     def kinematic_bounds(self, f_in: int) -> np.ndarray:
         """Lower (row 0) and upper (row 1) bounds of the kinematic rows with F = f_in.
