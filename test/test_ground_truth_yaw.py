@@ -20,7 +20,7 @@ from factories import body_graph_run
 from ismpc_ros.core.footsteps import LEFT, RIGHT
 from ismpc_ros.core.state_feedback import ObserverConfig
 from ismpc_ros.robots import load_robot
-from ismpc_ros.sim.ground_truth_state import GroundTruth, GroundTruthState, wrapped_angle
+from ismpc_ros.sim.ground_truth_state import GroundTruth, GroundTruthState
 
 #: the planned support sole (left) of the cycle that ends, and the body's
 PLANNED_XY = np.array([0.30, 0.10])
@@ -107,13 +107,6 @@ def test_a_frame_anchored_on_another_sole_takes_that_soles_yaw_error():
     got = estimator.anchored(measurement)  # still turned about the support (left) sole
     dx, dy = OFFSET
     np.testing.assert_allclose(got[:2], PLANNED_XY + [-dy, dx], rtol=0.0, atol=1e-15)
-
-
-def test_wrapped_angle():
-    assert wrapped_angle(0.0) == 0.0
-    assert wrapped_angle(2 * math.pi + 0.25) == pytest.approx(0.25, abs=1e-15)
-    assert wrapped_angle(-7 * math.pi / 2) == pytest.approx(math.pi / 2, abs=1e-15)
-    assert abs(wrapped_angle(3.2)) <= math.pi
 
 
 def _rotation(yaw: float, roll: float, pitch: float) -> np.ndarray:

@@ -7,10 +7,12 @@ import math
 import numpy as np
 import pytest
 from factories import ROBOTS, robot_config
+from hypothesis import given
+from hypothesis import strategies as st
 
 from ismpc_ros.core.candidate_generator import CandidateFootstep, VelocityFootstepGenerator
 from ismpc_ros.core.errors import PlanError
-from ismpc_ros.core.footsteps import LEFT, RIGHT, make_plan, wrap_angle
+from ismpc_ros.core.footsteps import LEFT, RIGHT, make_plan, wrap_angle, wrap_angles
 from ismpc_ros.core.gait import GaitSchedule
 from ismpc_ros.core.plan_checks import check_plan_against_window, clamp_command
 
@@ -217,3 +219,21 @@ def test_a_finite_turned_plan_closes_parallel_and_stands_between_the_feet(robot)
     assert standing.yaw_rad == pytest.approx(last.yaw_rad, abs=1e-12)
     assert window.has_yaw and window.ends_standing
     np.testing.assert_allclose(window.yaws_rad[-3:], [2 * limit] * 3, atol=1e-12)
+
+
+@given(st.floats(-100.0, 100.0, allow_nan=False))
+def test_wrap_angle_lands_in_one_turn_and_keeps_the_angle_modulo_two_pi(angle):
+    wrapped = wrap_angle(angle)
+    assert -math.pi <= wrapped < math.pi
+    turns = (angle - wrapped) / (2.0 * math.pi)
+    assert turns == pytest.approx(round(turns), abs=1e-9)
+    assert math.cos(wrapped) == pytest.approx(math.cos(angle), abs=1e-12)
+    assert math.sin(wrapped) == pytest.approx(math.sin(angle), abs=1e-12)
+    assert wrap_angles(np.array([angle, angle]))[1] == wrapped  # the array form: the same
+
+
+def test_wrap_angle_at_known_values():
+    assert wrap_angle(0.0) == 0.0
+    assert wrap_angle(2 * math.pi + 0.25) == pytest.approx(0.25, abs=1e-15)
+    assert wrap_angle(-7 * math.pi / 2) == pytest.approx(math.pi / 2, abs=1e-15)
+    assert wrap_angle(math.pi) == -math.pi  # [-pi, pi)

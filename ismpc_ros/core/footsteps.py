@@ -266,8 +266,13 @@ def make_plan(
 
 
 def wrap_angle(angle_rad: float) -> float:
-    """The angle in [-pi, pi) [rad]."""
+    """The angle in [-pi, pi) [rad] (yaws are known modulo 2 pi; the one wrap of the package)."""
     return (float(angle_rad) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def wrap_angles(angles_rad: np.ndarray) -> np.ndarray:
+    """wrap_angle of every entry of an array [rad]."""
+    return (np.asarray(angles_rad, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def rotation(yaw_rad: float) -> np.ndarray:

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.footsteps import wrap_angles
 from ..robots import load_robot
 from ..sim.body_loop import BodyWalkSettings, run_body_walk
 
@@ -40,10 +41,6 @@ DEFAULT_TURN_RATE_RAD_S = 0.4
 #: a step in the figures has at least this many commands (the walk's last, cut short, not)
 MIN_COMMANDS = 5
 SOURCES = ("ground_truth", "estimator")
-
-
-def _wrapped(angle: np.ndarray) -> np.ndarray:
-    return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def step_intervals(series: dict[str, np.ndarray]) -> list[tuple[float, float]]:
@@ -75,7 +72,7 @@ def per_step_yaw_errors(series: dict[str, np.ndarray]) -> list[dict[str, float]]
     t_ik = errors[:, 0] * 1e-9 if len(errors) else np.zeros(0)
     t = series["t"]
     body = {
-        side: _wrapped(series[f"{side}_yaw_body"] - series[f"{side}_yaw_ref"])
+        side: wrap_angles(series[f"{side}_yaw_body"] - series[f"{side}_yaw_ref"])
         for side in ("left", "right")
     }
     out = []

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..core.config import RobotConfig
-from ..core.footsteps import LEFT
+from ..core.footsteps import LEFT, wrap_angle
 from ..core.lip import LipModel
 from ..core.simulation import initial_state
 from ..core.state_feedback import LipObserver, ObserverConfig
@@ -77,11 +77,6 @@ class GroundTruth:
         if self.sole_yaws_rad is None:
             return None
         return float(self.sole_yaws_rad[0 if side == LEFT else 1])
-
-
-def wrapped_angle(angle_rad: float) -> float:
-    """An angle brought into [-pi, pi] [rad] (yaws are known modulo 2 pi)."""
-    return math.remainder(angle_rad, math.tau)
 
 
 def yaw_aligned(truth: GroundTruth, side: int | None, offset_rad: float) -> GroundTruth:
@@ -175,7 +170,7 @@ class GroundTruthState:
                 return 0.0
             measured = yaw
         planned = self.planned_yaws[0 if side == LEFT else 1]
-        return wrapped_angle(planned - measured)
+        return wrap_angle(planned - measured)
 
     def aligned(self, truth: GroundTruth) -> GroundTruth:
         """The measurement turned about the support sole by ``yaw_offset`` (or as it is)."""

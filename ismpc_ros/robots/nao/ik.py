@@ -30,6 +30,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.linalg.lapack import dposv as _dposv
 
 from ...core.errors import KinematicsError
+from ...core.footsteps import wrap_angle
 from .joints import LEG_DOF_NAMES, LEG_JOINT_NAMES, LEG_JOINT_TO_DOF, finite_number
 from .model import NUM_LEG_DOF, NaoModel, load_nao_model
 
@@ -249,7 +250,7 @@ class NaoLegIk:
         x[2] = 0.5 * (left.translation[2] + right.translation[2]) - self._seed_sole_z
         x[3] = yaw
         x[_LEG] = self._seed_leg
-        difference = math.remainder(_yaw_of(left.rotation) - _yaw_of(right.rotation), math.tau)
+        difference = wrap_angle(_yaw_of(left.rotation) - _yaw_of(right.rotation))
         if difference != 0.0:  # the feet's yaw difference goes through the shared joint
             x[4] = min(max(_HIP_YAW_PITCH_PER_YAW * difference, self._lower[0]), self._upper[0])
         return x
