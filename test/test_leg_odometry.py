@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -151,3 +153,107 @@ def test_the_tilt_filter_follows_the_gyro_fast_and_the_angles_slowly():
     raw = TiltFilter(0.0)
     raw.update((0.03, 0.01), np.array([9.0, 9.0, 9.0]), 0.01)
     np.testing.assert_allclose(raw.angles, [0.03, 0.01])
+
+
+def _slid_packets(model, tau, slip_m=0.005, dt=0.012):
+    """Two packets 12 ms apart between which the torso is placed `slip_m` further back.
+
+    As when the anchored sole slides: the joint angles say the CoM moved by 2 mm relative to
+    the support, the accelerometer (gravity only) that the torso did not accelerate.
+    """
+    first = standing_angles(com_x_m=0.0)
+    second = standing_angles(com_x_m=slip_m)
+    base, _ = placed(model, first, LEFT, pin.SE3.Identity())
+    imu = quaternion_wxyz(base.rotation)
+    at_rest = base.rotation.T @ np.array([0.0, 0.0, 9.81])  # the specific force at rest
+    odometry = LegOdometry(model, velocity_fusion_time_constant_s=tau)
+    a = odometry.update(0.0, first, imu, contact(50.0), contact(20.0), None, at_rest)
+    b = odometry.update(dt, second, imu, contact(50.0), contact(20.0), None, at_rest)
+    return a, b, odometry
+
+
+def test_the_fused_velocity_takes_a_jump_of_the_anchor_at_the_filters_gain(model):
+    dt, tau = 0.012, 0.05
+    a, plain, _ = _slid_packets(model, 0.0)
+    np.testing.assert_allclose(
+        plain.com_velocity_mps, (plain.com_position_m - a.com_position_m) / dt, atol=1e-12
+    )
+    before, fused, _ = _slid_packets(model, tau)
+    np.testing.assert_allclose(fused.com_position_m, plain.com_position_m, atol=1e-15)
+    # the torso's share of the jump is taken at the gain dt / (tau + dt), the CoM's motion
+    # relative to the torso (from the joint angles) whole
+    kin_a = model.forward(model.leg_vector(standing_angles(com_x_m=0.0)))
+    kin_b = model.forward(model.leg_vector(standing_angles(com_x_m=0.005)))
+    relative = (fused.torso_rotation @ kin_b.com - before.torso_rotation @ kin_a.com) / dt
+    torso = plain.com_velocity_mps - relative
+    np.testing.assert_allclose(
+        fused.com_velocity_mps, relative + dt / (tau + dt) * torso, atol=1e-12
+    )
+    assert abs(fused.com_velocity_mps[0]) < 0.3 * abs(plain.com_velocity_mps[0])
+
+
+def test_the_fused_velocity_converges_to_odometrys_at_its_time_constant(model):
+    # odometry says the torso moves steadily at 0.1 m/s (the anchor moved by 1.2 mm per
+    # packet, the joints still) and the accelerometer reads no acceleration: the fused
+    # velocity starts at rest and closes the gap by the gain k = dt / (tau + dt) per packet,
+    # v_n = v (1 - (1 - k)^n)
+    dt, tau, speed = 0.012, 0.05, 0.1
+    angles = standing_angles()
+    level = quaternion_wxyz(np.eye(3))
+    at_rest = np.array([0.0, 0.0, 9.81])
+    odometry = LegOdometry(model, velocity_fusion_time_constant_s=tau)
+    gain = dt / (tau + dt)
+    for n in range(12):
+        estimate = odometry.update(
+            n * dt, angles, level, contact(50.0), contact(20.0), None, at_rest
+        )
+        if n:
+            expected = speed * (1.0 - (1.0 - gain) ** n)
+            assert estimate.com_velocity_mps[0] == pytest.approx(expected, rel=1e-9)
+        odometry.anchor_position = odometry.anchor_position + np.array([speed * dt, 0.0, 0.0])
+
+
+def test_the_fusion_time_constant_is_checked_and_a_missing_accelerometer_falls_back(model):
+    from ismpc_ros.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="velocity_fusion_time_constant_s"):
+        LegOdometry(model, velocity_fusion_time_constant_s=-0.1)
+    with pytest.raises(ConfigError, match="velocity_fusion_time_constant_s"):
+        LegOdometry(model, velocity_fusion_time_constant_s=float("nan"))
+    first, second = standing_angles(com_x_m=0.0), standing_angles(com_x_m=0.002)
+    base, _ = placed(model, first, LEFT, pin.SE3.Identity())
+    imu = quaternion_wxyz(base.rotation)
+    odometry = LegOdometry(model, velocity_fusion_time_constant_s=0.05)
+    a = odometry.update(0.0, first, imu, contact(50.0), contact(20.0))
+    b = odometry.update(0.010, second, imu, contact(50.0), contact(20.0), None, np.full(3, np.nan))
+    np.testing.assert_allclose(  # no usable accelerometer: odometry's difference
+        b.com_velocity_mps, (b.com_position_m - a.com_position_m) / 0.010, atol=1e-12
+    )
+
+
+def test_on_the_pushed_body_the_fused_velocity_has_no_spike_at_the_landings():
+    """A backward pendulum strike the leg odometry's difference misreads at a support switch.
+
+    The campaign's draw that failed with STA on the plain estimator (doc/campaign.md): the
+    landing foot bounces and slides under a light load for a packet; the backward difference
+    read -0.32 m/s against the body's -0.1, the fused velocity stays within 0.05 m/s.
+    """
+    from ismpc_ros.research import campaign as cp
+    from ismpc_ros.sim.body_loop import run_body_walk
+
+    spec = cp.CampaignSpec(
+        direction="back",
+        pendulum=(2.0, 0.6),
+        pendulum_angles_deg=(14.0,),
+        trials=7,
+        engine="offline",
+        sta_modes=(True,),
+    )
+    trial = cp.aligned_trial(cp.draw_trials(spec)[6], "offline")
+    errors = {}
+    for tau in (0.0, 0.05):
+        settings = cp.body_walk_settings(trial, 3.6)
+        walk = run_body_walk(replace(settings, velocity_fusion_time_constant_s=tau))
+        errors[tau] = np.abs(np.array(walk["series"]["estimator_velocity_error"])[:, 0]).max()
+    assert errors[0.0] > 0.2, errors  # the spike (the plain estimator's, as traced)
+    assert errors[0.05] < 0.06, errors

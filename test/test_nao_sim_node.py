@@ -249,7 +249,9 @@ def test_lock_step_is_deterministic(two_runs):
         assert first[topic] == second[topic], topic  # decoded values, bit for bit
 
 
-def graph_and_offline(tmp_path, state_source: str, duration: float = 3.0):
+def graph_and_offline(
+    tmp_path, state_source: str, duration: float = 3.0, velocity_fusion_s: float = 0.0
+):
     """A lock-step graph run on the body and the offline body loop of the same walk.
 
     Returns the run's analysis, its bag and the per-cycle (2, 2) CoM states of both (the
@@ -259,7 +261,12 @@ def graph_and_offline(tmp_path, state_source: str, duration: float = 3.0):
     from ismpc_ros.sim.body_loop import BodyWalkSettings, run_body_walk
     from ismpc_ros.tools.bag import BagReader
 
-    run = body_graph_run(tmp_path, next(_DOMAINS), duration, state_source=state_source)
+    extra = {}
+    if velocity_fusion_s:
+        extra["state_estimator_node:velocity_fusion_time_constant_s"] = velocity_fusion_s
+    run = body_graph_run(
+        tmp_path, next(_DOMAINS), duration, state_source=state_source, extra_parameters=extra
+    )
     result = run_graph(run)
     analysis = analyze_bag(result["bag"], load_robot("nao").eta)
     sim = analysis["diagnostics"]["ismpc_ros: nao_sim_node"]
@@ -281,7 +288,13 @@ def graph_and_offline(tmp_path, state_source: str, duration: float = 3.0):
 
     ground_truth_state.GroundTruthState.correct = recording
     try:
-        walk = run_body_walk(BodyWalkSettings(duration_s=duration, state_source=state_source))
+        walk = run_body_walk(
+            BodyWalkSettings(
+                duration_s=duration,
+                state_source=state_source,
+                velocity_fusion_time_constant_s=velocity_fusion_s,
+            )
+        )
     finally:
         ground_truth_state.GroundTruthState.correct = original
     assert not walk["fell"]
@@ -316,10 +329,16 @@ def test_the_graph_walks_the_body_as_the_offline_body_loop(tmp_path):
 
 
 def test_the_graph_on_the_state_estimator_walks_the_body_as_the_offline_loop(tmp_path):
-    """state_estimator_node (leg odometry from joint_states, imu, sole wrenches) in the graph."""
+    """state_estimator_node (leg odometry from joint_states, imu, sole wrenches) in the graph.
+
+    With its velocity fused with the accelerometer (the imu message's linear_acceleration,
+    the body's mean acceleration over each packet), as the offline loop's.
+    """
     from ismpc_ros.tools.bag import BagReader
 
-    analysis, bag, graph_states, offline = graph_and_offline(tmp_path, "estimator")
+    analysis, bag, graph_states, offline = graph_and_offline(
+        tmp_path, "estimator", velocity_fusion_s=0.05
+    )
     estimator = analysis["diagnostics"]["ismpc_ros: state_estimator_node"]
     assert "leg odometry" in estimator["state_source"]
     assert int(estimator["support_switches"]) >= 4 and estimator["rejected_packets"] == "0"

@@ -216,3 +216,32 @@ def test_short_closed_loop_walk_keeps_up():
     assert result["com_error_mm"]["p99"] < 10.0  # measured from the support sole
     assert result["slip_mm"]["max"] < 5.0
     assert result["joint_error_deg"]["p99"] < 2.0
+
+
+def test_the_accelerometer_integrates_to_the_imu_sites_velocity_change(body, standing_posture):
+    # a push sets the torso moving; read every 12 ms, the accelerometer's mean accelerations
+    # (turned to the world, gravity removed) add up to the IMU site's velocity change, here
+    # measured independently by differencing the site's positions over one physics step
+    body.reset(standing_posture)
+    body.apply_wrench(Wrench((12.0, -6.0, 0.0), 0.05, 0.1))
+    site = body.model.site("imu").id
+    gravity = np.array([0.0, 0.0, 9.81])
+    integral = np.zeros(3)
+    body.observe()
+    t = body.time_s
+    for _ in range(40):
+        body.step(0.012)
+        o = body.observe()
+        rotation = body.data.site_xmat[site].reshape(3, 3)
+        integral += (rotation @ o.imu_linear_acceleration_mps2 - gravity) * (body.time_s - t)
+        t = body.time_s
+    dt = body.options.timestep_s
+    before = body.data.site_xpos[site].copy()
+    body.step(dt)
+    body.observe()
+    velocity = (body.data.site_xpos[site] - before) / dt  # at mid-step: O(a dt) off
+    assert np.linalg.norm(velocity[:2]) > 0.01  # the push moved it
+    np.testing.assert_allclose(integral, velocity, atol=3e-3)
+    # asked again at the same instant: the same reading
+    again = body.observe().imu_linear_acceleration_mps2
+    np.testing.assert_array_equal(body.observe().imu_linear_acceleration_mps2, again)

@@ -89,6 +89,7 @@ NODE_PARAMETERS = frozenset(
         "support_switch_fraction",
         "velocity_smoothing",
         "tilt_time_constant_s",
+        "velocity_fusion_time_constant_s",
         "cycle_clock",
         "wait_for_stiffness",
         # ground_truth_state_node

@@ -537,7 +537,7 @@ class NaoSimNode(Node):
             # wall clock sends late packets, not packets stamped in the past
             self.stamp_origin_ns = self.get_clock().now().nanoseconds - self.t_ns
         t = self.t_ns + self.stamp_origin_ns  # the stamps
-        o = self.body.observe()
+        o = self.body.observe(packet=grid)  # between packets: ground truth, the IMU held
         self.pub_com.publish(com_ground_truth_message(t, o.com_position_m, o.com_velocity_mps))
         self.pub_torso.publish(
             pose_message(t, o.torso_position_m, o.torso_quaternion_wxyz, TORSO_FRAME)

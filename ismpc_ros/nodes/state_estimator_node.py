@@ -100,12 +100,22 @@ class StateEstimatorNode(AnchoredStateNode):
             10.0,
             "the IMU tilt's complementary filter with the gyro (0: the IMU's angles as they are)",
         )
+        fusion_tau = declare_float_parameter(
+            self,
+            "velocity_fusion_time_constant_s",
+            0.0,
+            0.0,
+            1.0,
+            "the CoM velocity's complementary filter with the accelerometer (0: leg "
+            "odometry's backward difference alone)",
+        )
         try:
             self.odometry = LegOdometry(
                 load_node_model(urdf),
                 ContactConfig(switch),
                 smoothing,
                 tilt_time_constant_s=tilt_tau,
+                velocity_fusion_time_constant_s=fusion_tau,
             )
         except IsmpcError as exc:
             self.get_logger().fatal(f"invalid parameters: {exc}")
@@ -157,7 +167,8 @@ class StateEstimatorNode(AnchoredStateNode):
             self.epoch_ns = stamp
         try:
             angles = joint_state_to_angles(packet["joint_states"])
-            o, w = packet["imu"].orientation, packet["imu"].angular_velocity
+            imu = packet["imu"]
+            o, w, a = imu.orientation, imu.angular_velocity, imu.linear_acceleration
             contacts = []
             for part in ("l_sole_wrench", "r_sole_wrench"):
                 _, force, torque = wrench_message_to_wrench(packet[part])
@@ -168,6 +179,7 @@ class StateEstimatorNode(AnchoredStateNode):
                 np.array([o.w, o.x, o.y, o.z]),
                 *contacts,
                 np.array([w.x, w.y, w.z]),
+                np.array([a.x, a.y, a.z]),
             )
         except IsmpcError as exc:
             self.rejected_packets += 1

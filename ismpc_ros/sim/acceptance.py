@@ -76,6 +76,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--walk-s", type=float, default=20.0)
     parser.add_argument("--sweep", action="store_true")
     parser.add_argument("--estimator", action="store_true")
+    parser.add_argument(
+        "--velocity-fusion",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="with --estimator: its CoM velocity fused with the accelerometer (time constant)",
+    )
     args = parser.parse_args(argv)
     fx, fy, start, duration = get_robot("nao").demo_push
     push = (fx, fy, start, duration)
@@ -103,7 +110,10 @@ def main(argv: list[str] | None = None) -> int:
         "lip_demo_push": {"sta": lip_push(fx, True), "no_sta": lip_push(fx, False)},
     }
     if args.estimator:
-        estimated = {"state_source": "estimator"}
+        estimated = {
+            "state_source": "estimator",
+            "velocity_fusion_time_constant_s": args.velocity_fusion,
+        }
         report["estimator"] = {
             "walk": walk_figures(BodyWalkSettings(duration_s=args.walk_s, **estimated)),
             "walk_public_urdf": walk_figures(

@@ -80,6 +80,8 @@ class BodyWalkSettings:
             each 12 ms packet: joint angles, IMU, sole wrenches; robots/nao/leg_odometry.py),
             the latest packet before t_k carried forward to t_k by its velocity.
         tilt_time_constant_s: the estimator's tilt filter (leg_odometry.TiltFilter; 0: off).
+        velocity_fusion_time_constant_s: the estimator's CoM velocity fused with the
+            accelerometer (LegOdometry; 0: odometry's backward difference alone).
         anchor_yaw: with anchor_on_support, also turn the measurement about the support sole
             so that the measured frame's support sole has its planned yaw (the body's or the
             odometry's sole yaw against the plan's; the feet slip in yaw while turning, and
@@ -111,6 +113,7 @@ class BodyWalkSettings:
     config_changes: dict[str, Any] = field(default_factory=dict)
     state_source: str = "ground_truth"
     tilt_time_constant_s: float = 0.0
+    velocity_fusion_time_constant_s: float = 0.0
     anchor_yaw: bool | None = None
 
     def __post_init__(self) -> None:
@@ -137,6 +140,7 @@ def sense(odometry: LegOdometry, observation: Any, t_s: float) -> OdometryEstima
         SoleWrench(left.force_n, left.torque_nm),
         SoleWrench(right.force_n, right.torque_nm),
         observation.imu_angular_velocity_radps,
+        observation.imu_linear_acceleration_mps2,
     )
 
 
@@ -305,6 +309,7 @@ def run_body_walk(settings: BodyWalkSettings | None = None, robot: str = "nao") 
         odometry = LegOdometry(
             initial_support_xy={side: tuple(feet[side][:2]) for side in (LEFT, RIGHT)},
             tilt_time_constant_s=s.tilt_time_constant_s,
+            velocity_fusion_time_constant_s=s.velocity_fusion_time_constant_s,
         )
         sense(odometry, body.observe(), 0.0)
     checks: dict[str, list] = {"estimator_com_error": [], "estimator_velocity_error": []}

@@ -340,7 +340,10 @@ class BodyObservation:
         joint_velocities_radps: measured speeds, same order (0 for held joints).
         imu_quaternion_wxyz: IMU (torso) orientation in the world.
         imu_angular_velocity_radps: gyro, in the IMU frame.
-        imu_linear_acceleration_mps2: accelerometer (specific force, +g up at rest), IMU frame.
+        imu_linear_acceleration_mps2: accelerometer (specific force, +g up at rest), IMU frame:
+            the mean acceleration since the previous packet, as an IMU's on-board
+            filter gives it (MuJoCo's instantaneous reading, taken in a fixed phase of the
+            servos' transients, averages 2.2 m/s^2 upward over a walk's first 0.4 s).
         left_sole: ground wrench on the left sole.
         right_sole: ground wrench on the right sole.
         com_position_m: ground truth whole-body centre of mass.
@@ -583,8 +586,7 @@ class MujocoBody:
         for name, kind in (
             ("imu_quat", mujoco.mjtSensor.mjSENS_FRAMEQUAT),
             ("imu_gyro", mujoco.mjtSensor.mjSENS_GYRO),
-            ("imu_accel", mujoco.mjtSensor.mjSENS_ACCELEROMETER),
-        ):
+        ):  # the accelerometer is the site's mean acceleration (_mean_specific_force)
             spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
         for name, kind in (
             ("com_pos", mujoco.mjtSensor.mjSENS_SUBTREECOM),
@@ -659,14 +661,14 @@ class MujocoBody:
             s = m.sensor(name)
             return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
 
-        self._s = {
-            name: sensor(name)
-            for name in ("imu_quat", "imu_gyro", "imu_accel", "com_pos", "com_vel")
-        }
+        self._s = {name: sensor(name) for name in ("imu_quat", "imu_gyro", "com_pos", "com_vel")}
         for sole, side in zip(self.constants.soles, ("left", "right")):
             self._s[f"{side}_force"] = sensor(f"{sole.frame}_force")
             self._s[f"{side}_torque"] = sensor(f"{sole.frame}_torque")
         self._sole_body = [m.body(s.frame).id for s in self.constants.soles]
+        self._imu_site = m.site("imu").id
+        #: the IMU site's (time, world velocity, mean specific force) at the last observation
+        self._imu_last: tuple[float, np.ndarray, np.ndarray | None] | None = None
         if self.pendulum is not None:
             self._mocap = int(m.body_mocapid[m.body("pendulum_pivot").id])
             jid = m.joint("pendulum_hinge").id
@@ -740,6 +742,38 @@ class MujocoBody:
             d.qpos[self._hinge_q] = self.pendulum.angle_rad
         mujoco.mj_forward(self.model, d)
         self._stale = False
+        self._imu_last = (float(d.time), self._imu_velocity(), None)
+
+    def _imu_velocity(self) -> np.ndarray:
+        """The IMU site's linear velocity in the world now [m/s]."""
+        out = np.zeros(6)
+        mujoco.mj_objectVelocity(
+            self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._imu_site, out, 0
+        )
+        return out[3:]
+
+    def _mean_specific_force(self, packet: bool = True) -> np.ndarray:
+        """The accelerometer: the mean acceleration since the last packet, IMU frame.
+
+        (v_now - v_then) / (t_now - t_then) minus gravity, turned into the site's frame now;
+        the same packet instant asked again, or an observation between packets, gives the
+        last packet's reading.
+        """
+        t = float(self.data.time)
+        velocity = self._imu_velocity()
+        rotation = self.data.site_xmat[self._imu_site].reshape(3, 3)
+        gravity = self.model.opt.gravity
+        last = self._imu_last
+        if not packet and last is not None and last[2] is not None:
+            return last[2].copy()
+        if last is not None and t > last[0] + 1e-12:
+            force = rotation.T @ ((velocity - last[1]) / (t - last[0]) - gravity)
+        elif last is not None and last[2] is not None:
+            force = last[2]
+        else:
+            force = rotation.T @ -gravity
+        self._imu_last = (t, velocity, force)
+        return force.copy()
 
     def _sync(self) -> None:
         """Recompute the derived quantities (sensors, frames) at the current state.
@@ -1085,8 +1119,13 @@ class MujocoBody:
             return None
         return np.array([-total_m[1] / total_f[2], total_m[0] / total_f[2]])
 
-    def observe(self) -> BodyObservation:
-        """Measure everything now (IMU noise drawn from the seeded generator)."""
+    def observe(self, packet: bool = True) -> BodyObservation:
+        """Measure everything now (IMU noise drawn from the seeded generator).
+
+        ``packet``: this observation is a sensor packet, so the accelerometer's mean is taken
+        since the previous packet; an observation between packets (ground truth only) holds
+        the last packet's reading.
+        """
         self._sync()
         d, o = self.data, self.options
         sd = d.sensordata
@@ -1094,7 +1133,7 @@ class MujocoBody:
         qd = np.array([d.qvel[v] if v is not None else 0.0 for _, v, _ in self._measured])
         quat = sd[self._s["imu_quat"]].copy()
         gyro = sd[self._s["imu_gyro"]].copy()
-        accel = sd[self._s["imu_accel"]].copy()
+        accel = self._mean_specific_force(packet)
         rng = self._rng
         if o.noise_per_instant:
             rng = np.random.default_rng((o.seed, int(round(d.time / o.timestep_s))))

@@ -18,7 +18,13 @@ sole positions and the measured ZMP in the odometry (world) frame:
    flat), so the CoM estimate is continuous across the switch.
 5. **CoM velocity.** The backward difference of the CoM position between packets (the
    position is continuous, so is the difference), low-passed by ``velocity_smoothing``
-   (0: none). A real NAO gives no joint velocities.
+   (0: none). A real NAO gives no joint velocities. With ``velocity_fusion_time_constant_s``
+   > 0 and the accelerometer given, the torso's velocity is the accelerometer's integral
+   pulled toward odometry's with that time constant (a complementary filter), and the CoM's
+   is the torso's plus the difference of the CoM's place relative to the torso (from the
+   joint angles alone): an anchor that slides or rolls for a packet (a landing foot under a
+   light load) then no longer reaches the velocity whole (one packet's jump of a few mm reads
+   0.3-0.5 m/s in the backward difference).
 
 The odometry frame starts with the first support sole at ``initial_support_xy`` (default: the
 sole's place in the walk's first stance, +-5 cm) and yaw 0. Where a foot slips, odometry does
@@ -41,6 +47,9 @@ from ...core.contact import ContactConfig, SoleWrench, SupportDetector, measured
 from ...core.errors import ConfigError, KinematicsError
 from ...core.footsteps import LEFT, RIGHT
 from .model import NaoModel, load_nao_model
+
+#: what an accelerometer at rest reads (its specific force), odometry frame, z up [m/s^2]
+_GRAVITY = np.array([0.0, 0.0, 9.81])
 
 
 @dataclass(frozen=True)
@@ -140,6 +149,8 @@ class LegOdometry:
         tilt_time_constant_s: the tilt filter's time constant (0: the IMU's angles as they
             are) [s].
         initial_support_xy: where the first support sole is, by side [m] (default +-5 cm).
+        velocity_fusion_time_constant_s: the CoM velocity's complementary filter with the
+            accelerometer (0: odometry's backward difference alone) [s].
 
     """
 
@@ -150,9 +161,14 @@ class LegOdometry:
         velocity_smoothing: float = 0.0,
         initial_support_xy: Mapping[int, tuple[float, float]] | None = None,
         tilt_time_constant_s: float = 0.0,
+        velocity_fusion_time_constant_s: float = 0.0,
     ) -> None:
         if not 0.0 <= velocity_smoothing < 1.0:
             raise ConfigError("velocity_smoothing", velocity_smoothing, "must be in [0, 1)")
+        tau = velocity_fusion_time_constant_s
+        if not (math.isfinite(tau) and tau >= 0.0):
+            raise ConfigError("velocity_fusion_time_constant_s", tau, "must be >= 0")
+        self.velocity_fusion_time_constant_s = float(tau)
         self.model = model or load_nao_model()
         self.support = SupportDetector(contact)
         self.velocity_smoothing = float(velocity_smoothing)
@@ -164,12 +180,17 @@ class LegOdometry:
         self.anchor_yaw = 0.0
         self.anchor_side: int | None = None
         self.last: OdometryEstimate | None = None
+        #: the last packet's torso origin, CoM relative to the torso and torso velocity (the
+        #: fused one when the accelerometer is fused), odometry frame: the next packet's
+        #: differences start from them
+        self._torso: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
         """Forget the anchor and the last estimate (the next packet starts a new frame)."""
         self.support = SupportDetector(self.support.config)
         self.tilt = TiltFilter(self.tilt.time_constant_s)
         self.anchor_position, self.anchor_side, self.last = None, None, None
+        self._torso = None
 
     def update(
         self,
@@ -179,8 +200,12 @@ class LegOdometry:
         left: SoleWrench,
         right: SoleWrench,
         gyro_radps: np.ndarray | None = None,
+        accel_mps2: np.ndarray | None = None,
     ) -> OdometryEstimate:
-        """The estimate of one sensor packet (packets in time order; gyro: for the filter).
+        """The estimate of one sensor packet (packets in time order).
+
+        gyro_radps feeds the tilt filter, accel_mps2 (the accelerometer's specific force in
+        the IMU frame, +g up at rest) the velocity's; either may be None.
 
         Raises:
             KinematicsError: a leg angle missing or not finite, an IMU orientation that is no
@@ -219,16 +244,30 @@ class LegOdometry:
             self.anchor_yaw = _yaw(rotation @ soles[side].rotation)
             self.anchor_side = side
         rotation, base = self._base(tilt, soles[self.anchor_side])
-        com = base + rotation @ kin.com
+        com_in_torso = rotation @ kin.com  # the CoM relative to the torso, odometry frame
+        com = base + com_in_torso
         left_sole = base + rotation @ kin.left_sole.translation
         right_sole = base + rotation @ kin.right_sole.translation
         velocity = np.zeros(3)
+        previous = self._torso
+        torso_velocity = np.zeros(3) if previous is None else previous[2]
         if self.last is not None and t_s > self.last.t_s:
-            difference = (com - self.last.com_position_m) / (t_s - self.last.t_s)
+            dt = t_s - self.last.t_s
+            difference = (com - self.last.com_position_m) / dt
+            if previous is not None:
+                torso_velocity = (base - previous[0]) / dt  # odometry's
+                tau = self.velocity_fusion_time_constant_s
+                if tau > 0.0 and accel_mps2 is not None and np.all(np.isfinite(accel_mps2)):
+                    # the accelerometer's integral, pulled toward odometry (gain dt / (tau +
+                    # dt) per packet); then the CoM's place relative to the torso
+                    predicted = previous[2] + (rotation @ np.asarray(accel_mps2) - _GRAVITY) * dt
+                    torso_velocity = predicted + dt / (tau + dt) * (torso_velocity - predicted)
+                    difference = torso_velocity + (com_in_torso - previous[1]) / dt
             a = self.velocity_smoothing
             velocity = a * self.last.com_velocity_mps + (1.0 - a) * difference
         elif self.last is not None:
             velocity = self.last.com_velocity_mps
+        self._torso = (base, com_in_torso, torso_velocity)
         cops = []
         for contact, sole_pose, sole_world in (
             (left, kin.left_sole, left_sole),
