@@ -22,6 +22,7 @@ from ismpc_ros.research.campaign import (  # noqa: E402
     NO_MODEL_ERRORS,
     CampaignSpec,
     Trial,
+    body_walk_settings,
     draw_trials,
     format_table,
     graph_parameters,
@@ -136,6 +137,8 @@ def test_bad_campaigns_are_refused():
         {"push_duration_s": 0.0},
         {"pendulum": (2.0, 0.6), "pendulum_angles_deg": ()},
         {"sta_modes": ()},
+        {"velocity_fusion_s": -0.01},
+        {"velocity_fusion_s": float("nan")},
     ):
         with pytest.raises(ConfigError):
             CampaignSpec(**changes)
@@ -149,6 +152,14 @@ def test_graph_parameters_go_to_the_sim_node_only():
     assert params["nao_sim_node:com_offset_m"] == list(trial.com_offset_m)
     assert all(isinstance(v, float) for v in params["nao_sim_node:com_offset_m"])
     assert params["nao_sim_node:seed"] == trial.noise_seed
+    # the estimator's velocity fusion, when asked, goes to the estimator node alone
+    fused = draw_trials(CampaignSpec(trials=1, engine="offline", velocity_fusion_s=0.05))[0]
+    assert fused.velocity_fusion_s == 0.05
+    params = graph_parameters(fused)
+    assert params.pop("state_estimator_node:velocity_fusion_time_constant_s") == 0.05
+    assert all(key.startswith("nao_sim_node:") for key in params)
+    assert body_walk_settings(fused, 1.0).velocity_fusion_time_constant_s == 0.05
+    assert body_walk_settings(trial, 1.0).velocity_fusion_time_constant_s == 0.0
 
 
 def test_sta_changes_are_step_durations_from_the_push_on():
@@ -333,6 +344,7 @@ def test_the_campaign_command_line(tmp_path):
         ["campaign", "--trials", "0"],
         ["campaign", "--direction", "up"],
         ["campaign", "--workers", "0"],
+        ["campaign", "--velocity-fusion", "-1"],
     ):
         assert main(argv) == 2, argv
     out = tmp_path / "run"
@@ -346,10 +358,14 @@ def test_the_campaign_command_line(tmp_path):
         str(out),
         "--json",
         str(tmp_path / "c.json"),
+        "--velocity-fusion",
+        "0.05",
     ]
     assert main(argv) == 0
     report = json.loads((tmp_path / "c.json").read_text())
     assert len(report["records"]) == 1 and report["records"][0]["trial"]["sta"] is True
+    assert report["spec"]["velocity_fusion_s"] == 0.05
+    assert report["records"][0]["trial"]["velocity_fusion_s"] == 0.05
     assert (out / "table.md").read_text().startswith("| direction |")
     assert summarize(report["records"]) == report["rows"]
     assert largest_withstood(report["rows"]) == report["withstood"]

@@ -72,6 +72,7 @@ DOMAIN_BASE = 150
 DOMAIN_SPAN = 80
 #: the node that gets the body's trial parameters (node-scoped: no other node sees them)
 SIM_NODE = "nao_sim_node"
+ESTIMATOR_NODE = "state_estimator_node"
 
 
 def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
@@ -150,6 +151,8 @@ class CampaignSpec:
         out_dir: where graph trials write their bags and logs.
         phase_paired: each trial pushes at its drawn phase of its own gait (see
             ``aligned_trial``), not at the drawn time: both modes meet the same phase.
+        velocity_fusion_s: the state estimator's CoM velocity fused with the accelerometer,
+            this time constant [s] (LegOdometry; 0: odometry's backward difference alone).
 
     """
 
@@ -170,6 +173,7 @@ class CampaignSpec:
     keep_bags: bool = False
     out_dir: str = "out/campaign"
     phase_paired: bool = False
+    velocity_fusion_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.robot != "nao":
@@ -207,6 +211,8 @@ class CampaignSpec:
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.5 <= value <= 60.0):
                 raise ConfigError(name, value, "must be in [0.5, 60] s")
+        if not (math.isfinite(self.velocity_fusion_s) and 0.0 <= self.velocity_fusion_s <= 1.0):
+            raise ConfigError("velocity_fusion_s", self.velocity_fusion_s, "must be in [0, 1] s")
 
     @property
     def levels(self) -> tuple[float, ...]:
@@ -246,6 +252,7 @@ class Trial:
         phase_paired: push_time_s is the drawn phase of the trial's own gait cycle from
             window_start_s (set by ``aligned_trial``), not window_start_s + phase x 1 s.
         window_start_s: where the push window starts [s].
+        velocity_fusion_s: the estimator's velocity fusion time constant [s] (0: off).
 
     """
 
@@ -270,6 +277,7 @@ class Trial:
     noise_seed: int
     phase_paired: bool = False
     window_start_s: float = 2.5
+    velocity_fusion_s: float = 0.0
 
     @property
     def direction_xy(self) -> tuple[float, float]:
@@ -353,6 +361,7 @@ def draw_trials(spec: CampaignSpec, step_duration_s: float = 0.5) -> list[Trial]
                         **drawn,
                         phase_paired=spec.phase_paired,
                         window_start_s=spec.window_start_s,
+                        velocity_fusion_s=spec.velocity_fusion_s,
                     )
                 )
     return trials
@@ -530,6 +539,7 @@ def body_walk_settings(trial: Trial, duration_s: float, pushed: bool = True) -> 
         pendulum=pendulum,
         options=body_options(trial),
         state_source="estimator",
+        velocity_fusion_time_constant_s=trial.velocity_fusion_s,
     )
 
 
@@ -707,7 +717,10 @@ def graph_parameters(trial: Trial) -> dict[str, Any]:
         "com_offset_m": [float(v) for v in trial.com_offset_m],
         "noise_per_instant": True,
     }
-    return {f"{SIM_NODE}:{key}": value for key, value in values.items()}
+    scoped = {f"{SIM_NODE}:{key}": value for key, value in values.items()}
+    if trial.velocity_fusion_s > 0.0:
+        scoped[f"{ESTIMATOR_NODE}:velocity_fusion_time_constant_s"] = trial.velocity_fusion_s
+    return scoped
 
 
 def _diagnostic_events(bag: str | Path, origin_ns: int = 0) -> dict[str, Any]:

@@ -389,6 +389,14 @@ def _parser() -> argparse.ArgumentParser:
         help="push each trial at its drawn phase of its own gait cycle (found from the same "
         "walk unpushed), not at the drawn time: both modes meet the same phase",
     )
+    cp.add_argument(
+        "--velocity-fusion",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="the state estimator's CoM velocity fused with the accelerometer, this time "
+        "constant [s] (default 0: leg odometry's backward difference alone; doc/campaign.md)",
+    )
     cp.add_argument("--seed", type=int, default=0, help="the campaign seed (default 0)")
     cp.add_argument(
         "--engine",
@@ -966,6 +974,7 @@ def _campaign(args: argparse.Namespace) -> int:
         keep_bags=args.keep_bags,
         out_dir=str(output_directory(args.out)),
         phase_paired=args.phase_paired,
+        velocity_fusion_s=args.velocity_fusion,
     )
     json_out = output_file("json", args.json)
     report = run_campaign(spec)
