@@ -275,6 +275,13 @@ class IsMpc:
         return cache
 
     # --- one iteration ------------------------------------------------------------------------
+    def _ramps_at(self, t_s: float, cache: _PlanCache, out: np.ndarray) -> None:
+        """sigma_j at the horizon's samples into out (C, k): each ramp's progress, in [0, 1]."""
+        np.subtract(self._samples_column, cache.starts - t_s, out=out)
+        np.multiply(out, cache.inv_width, out=out)
+        np.minimum(out, 1.0, out=out)
+        np.maximum(out, 0.0, out=out)
+
     def build(
         self, t_s: float, plan: FootstepPlan, state: np.ndarray
     ) -> tuple[AxisProblem, AxisProblem, int]:
@@ -293,11 +300,7 @@ class IsMpc:
             cache = self._plan_cache(plan)
 
         # sigma_j at the samples (j = 0..cap+1) and the footstep block of the ZMP rows
-        block = cache.sigma_block
-        np.subtract(self._samples_column, cache.starts - t_s, out=block)
-        np.multiply(block, cache.inv_width, out=block)
-        np.minimum(block, 1.0, out=block)
-        np.maximum(block, 0.0, out=block)
+        self._ramps_at(t_s, cache, cache.sigma_block)
         sigma = self._sigma
         np.subtract(sigma[:, 2:], sigma[:, 1:-1], out=self._a_footsteps)
 
@@ -440,11 +443,7 @@ class IsMpc:
         # sigma_j at the samples, as build computes them, behind a column of ones
         ramps = turning.ramps
         sigma_with_one = structure.sigma_with_one[:, : ramps.shape[0]]
-        block = sigma_with_one[:, 1:]
-        np.subtract(self._samples_column, cache.starts - t_s, out=block)
-        np.multiply(block, cache.inv_width, out=block)
-        np.minimum(block, 1.0, out=block)
-        np.maximum(block, 0.0, out=block)
+        self._ramps_at(t_s, cache, sigma_with_one[:, 1:])
 
         # one product gives, per sample, M^T = [[mc, ms], [-ms, mc]] (M = (1 - sigma) R_{j-1}
         # + sigma R_j: sigma-weighted sums of the footsteps' cos and sin), the region center
