@@ -366,11 +366,14 @@ def encode_multidof(
     frame_id: str,
     joint_names: Sequence[str],
     points: Sequence[tuple[np.ndarray, np.ndarray, int]],
+    rotations: Sequence[Sequence[tuple[float, float, float, float]]] | None = None,
+    angular_z: Sequence[Sequence[float]] | None = None,
 ) -> bytes:
     """A serialized MultiDOFJointTrajectory.
 
-    Per point: translations (J, 3), linear velocities (J, 3), time_from_start [ns]; identity
-    rotations, zero angular velocities, no accelerations.
+    Per point: translations (J, 3), linear velocities (J, 3), time_from_start [ns]; no
+    accelerations. ``rotations`` (per point, J quaternions x, y, z, w) and ``angular_z`` (per
+    point, J rates about z [rad/s]) default to identity rotations and zero angular velocities.
     """
     w = CdrWriter()
     w.header(stamp_ns, frame_id)
@@ -378,32 +381,35 @@ def encode_multidof(
     for name in joint_names:
         w.string(name)
     w.u32(len(points))
-    for translations, velocities, from_start_ns in points:
+    for i, (translations, velocities, from_start_ns) in enumerate(points):
         rows = translations.tolist()
         w.u32(len(rows))
-        for x, y, z in rows:
-            w.doubles((x, y, z, *_IDENTITY))
+        quaternions = rotations[i] if rotations is not None else (_IDENTITY,) * len(rows)
+        for (x, y, z), q in zip(rows, quaternions):
+            w.doubles((x, y, z, *q))
         rows = velocities.tolist()
         w.u32(len(rows))
-        for x, y, z in rows:
-            w.doubles((x, y, z, 0.0, 0.0, 0.0))
+        rates = angular_z[i] if angular_z is not None else (0.0,) * len(rows)
+        for (x, y, z), wz in zip(rows, rates):
+            w.doubles((x, y, z, 0.0, 0.0, wz))
         w.u32(0)  # accelerations
         w.stamp_ns(from_start_ns)
     return w.getvalue()
 
 
-def decode_multidof(
-    data: bytes,
+def decode_multidof_tables(
+    data: bytes, kind: str = "trajectory_msgs/MultiDOFJointTrajectory"
 ) -> tuple[int, str, list[str], list[tuple[np.ndarray, np.ndarray, int]]]:
     """(stamp [ns], frame_id, joint names, points) of a serialized MultiDOFJointTrajectory.
 
-    Each point: translations (n, 3), linear velocities (m, 3), time_from_start [ns].
+    Each point: its transforms (n, 7: translation, quaternion x, y, z, w), its velocities
+    (m, 6: linear, angular), time_from_start [ns]. ``kind`` names the message in errors.
 
     Raises:
         CdrError: truncated or malformed.
 
     """
-    r = CdrReader(data, _MULTIDOF)
+    r = CdrReader(data, kind)
     stamp, frame = r.header()
     names = [r.string("joint_names[]") for _ in range(r.count(5, "joint_names"))]
     points = []
@@ -420,12 +426,24 @@ def decode_multidof(
         from_start = r.stamp_ns("points[].time_from_start")
         points.append(
             (
-                np.array(transforms, dtype=float).reshape(n, 7)[:, :3],
-                np.array(velocities, dtype=float).reshape(m, 6)[:, :3],
+                np.array(transforms, dtype=float).reshape(n, 7),
+                np.array(velocities, dtype=float).reshape(m, 6),
                 from_start,
             )
         )
     return stamp, frame, names, points
 
 
-_MULTIDOF = "trajectory_msgs/MultiDOFJointTrajectory"
+def decode_multidof(
+    data: bytes,
+) -> tuple[int, str, list[str], list[tuple[np.ndarray, np.ndarray, int]]]:
+    """(stamp [ns], frame_id, joint names, points) of a serialized MultiDOFJointTrajectory.
+
+    Each point: translations (n, 3), linear velocities (m, 3), time_from_start [ns].
+
+    Raises:
+        CdrError: truncated or malformed.
+
+    """
+    stamp, frame, names, points = decode_multidof_tables(data)
+    return stamp, frame, names, [(t[:, :3], v[:, :3], from_start) for t, v, from_start in points]

@@ -27,7 +27,7 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Transform, Twist
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from .cdr import CdrReader, CdrWriter, encode_multidof
+from .cdr import decode_multidof_tables, encode_multidof
 from .errors import CdrError, MessageError, check_array, check_stamp_ns
 from .plans import quaternion_yaw, yaw_to_quaternion
 from .stamps import checked_time_ns, seconds_to_ns, seconds_to_time
@@ -183,22 +183,15 @@ def reference_to_cdr(sample: ReferenceSample, frame_id: str = "world") -> bytes:
     no_rates = rates is None or not np.any(rates)
     if no_rates and (yaws is None or not np.any(yaws)):
         return encode_multidof(sample.t_ns, frame_id, JOINTS, points)
-    w = CdrWriter()
-    w.header(sample.t_ns, frame_id)
-    w.u32(len(JOINTS))
-    for name in JOINTS:
-        w.string(name)
-    w.u32(len(points))
-    for i, (translations, velocities, from_start_ns) in enumerate(points):
-        w.u32(len(JOINTS))
-        for (x, y, z), q in zip(translations.tolist(), _rotations(_row(yaws, i))):
-            w.doubles((x, y, z, *q))
-        w.u32(len(JOINTS))
-        for (x, y, z), wz in zip(velocities.tolist(), _angular_z(_row(rates, i))):
-            w.doubles((x, y, z, 0.0, 0.0, wz))
-        w.u32(0)  # accelerations
-        w.stamp_ns(from_start_ns)
-    return w.getvalue()
+    indices = range(len(points))
+    return encode_multidof(
+        sample.t_ns,
+        frame_id,
+        JOINTS,
+        points,
+        rotations=[_rotations(_row(yaws, i)) for i in indices],
+        angular_z=[_angular_z(_row(rates, i)) for i in indices],
+    )
 
 
 def cdr_to_reference(data: bytes) -> ReferenceSample:
@@ -208,24 +201,11 @@ def cdr_to_reference(data: bytes) -> ReferenceSample:
         CdrError: (a MessageError) a malformed buffer, or as msg_to_reference.
 
     """
-    r = CdrReader(data, _KIND)
-    stamp, _ = r.header()
-    names = [r.string("joint_names[]") for _ in range(r.count(5, "joint_names"))]
-    points = []
-    for _ in range(r.count(20, "points")):
-        # a sequence of n Transforms (Twists) is 7n (6n) consecutive doubles: one unpack each
-        n = r.count(56, "points[].transforms")
-        transforms = r.doubles(7 * n, "points[].transforms") if n else ()
-        m = r.count(48, "points[].velocities")
-        velocities = r.doubles(6 * m, "points[].velocities") if m else ()
-        accelerations = r.count(48, "points[].accelerations")
-        if accelerations:  # not used: skipped (an empty sequence has no padding)
-            r.align(8)
-            r.pos += 48 * accelerations
-        from_start = r.stamp_ns("points[].time_from_start")
-        table = np.array(transforms, dtype=float).reshape(n, 7)
-        twists = np.array(velocities, dtype=float).reshape(m, 6)
-        points.append((table[:, :3], twists[:, :3], from_start, table[:, 3:], twists[:, 3:]))
+    stamp, _, names, tables = decode_multidof_tables(data, _KIND)
+    points = [
+        (table[:, :3], twists[:, :3], from_start, table[:, 3:], twists[:, 3:])
+        for table, twists, from_start in tables
+    ]
     return _sample(stamp, names, points, CdrError)
 
 
