@@ -146,6 +146,19 @@ def imu_message(
     return msg
 
 
+def imu_accelerometer(msg: Imu) -> np.ndarray | None:
+    """An Imu message's linear acceleration [m/s^2, IMU frame], None where it has none.
+
+    sensor_msgs/Imu says "no estimate" with element 0 of the covariance at -1; a reading
+    that is not finite is none either.
+    """
+    if msg.linear_acceleration_covariance[0] == -1.0:
+        return None
+    a = msg.linear_acceleration
+    value = np.array([a.x, a.y, a.z], dtype=float)
+    return value if np.all(np.isfinite(value)) else None
+
+
 def sole_wrench_message(
     t_ns: int, force_n: Sequence[float], torque_nm: Sequence[float], frame_id: str
 ) -> WrenchStamped:

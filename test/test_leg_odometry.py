@@ -257,3 +257,16 @@ def test_on_the_pushed_body_the_fused_velocity_has_no_spike_at_the_landings():
         errors[tau] = np.abs(np.array(walk["series"]["estimator_velocity_error"])[:, 0]).max()
     assert errors[0.0] > 0.2, errors  # the spike (the plain estimator's, as traced)
     assert errors[0.05] < 0.06, errors
+
+
+def test_an_imu_message_says_whether_it_has_an_accelerometer():
+    # state_estimator_node's reading: sensor_msgs/Imu's "no estimate" (covariance[0] = -1)
+    # and a non-finite reading give none, and the fusion then takes odometry's difference
+    from msg_adapters.sensors import imu_accelerometer, imu_message
+
+    msg = imu_message(0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.1, -0.2, 9.8))
+    np.testing.assert_array_equal(imu_accelerometer(msg), [0.1, -0.2, 9.8])
+    msg.linear_acceleration_covariance[0] = -1.0
+    assert imu_accelerometer(msg) is None
+    msg = imu_message(0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.1, float("nan"), 9.8))
+    assert imu_accelerometer(msg) is None

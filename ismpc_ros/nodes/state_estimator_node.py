@@ -40,7 +40,7 @@ from ismpc_ros.robots.nao.leg_odometry import LegOdometry, OdometryEstimate
 from ismpc_ros.robots.nao.model import load_node_model
 from ismpc_ros.sim.ground_truth_state import GroundTruth, measurement_at
 from msg_adapters.joints import joint_state_to_angles
-from msg_adapters.sensors import wrench_message_to_wrench
+from msg_adapters.sensors import imu_accelerometer, wrench_message_to_wrench
 from msg_adapters.stamps import checked_time_ns, ns_to_time
 
 from .anchored_state import AnchoredStateNode
@@ -168,7 +168,7 @@ class StateEstimatorNode(AnchoredStateNode):
         try:
             angles = joint_state_to_angles(packet["joint_states"])
             imu = packet["imu"]
-            o, w, a = imu.orientation, imu.angular_velocity, imu.linear_acceleration
+            o, w = imu.orientation, imu.angular_velocity
             contacts = []
             for part in ("l_sole_wrench", "r_sole_wrench"):
                 _, force, torque = wrench_message_to_wrench(packet[part])
@@ -179,7 +179,7 @@ class StateEstimatorNode(AnchoredStateNode):
                 np.array([o.w, o.x, o.y, o.z]),
                 *contacts,
                 np.array([w.x, w.y, w.z]),
-                np.array([a.x, a.y, a.z]),
+                imu_accelerometer(imu),
             )
         except IsmpcError as exc:
             self.rejected_packets += 1
