@@ -180,17 +180,16 @@ def reference_to_cdr(sample: ReferenceSample, frame_id: str = "world") -> bytes:
         ),
     )
     yaws, rates = sample.sole_yaws_rad, sample.sole_yaw_rates_radps
-    no_rates = rates is None or not np.any(rates)
-    if no_rates and (yaws is None or not np.any(yaws)):
-        return encode_multidof(sample.t_ns, frame_id, JOINTS, points)
     indices = range(len(points))
+    # none (or all 0): the identity rotations and zero rates encode_multidof writes itself
+    rotations = None
+    if yaws is not None and np.any(yaws):
+        rotations = [_rotations(yaws[i]) for i in indices]
+    angular_z = None
+    if rates is not None and np.any(rates):
+        angular_z = [_angular_z(rates[i]) for i in indices]
     return encode_multidof(
-        sample.t_ns,
-        frame_id,
-        JOINTS,
-        points,
-        rotations=[_rotations(_row(yaws, i)) for i in indices],
-        angular_z=[_angular_z(_row(rates, i)) for i in indices],
+        sample.t_ns, frame_id, JOINTS, points, rotations=rotations, angular_z=angular_z
     )
 
 

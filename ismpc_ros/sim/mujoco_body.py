@@ -760,18 +760,17 @@ class MujocoBody:
         last packet's reading.
         """
         t = float(self.data.time)
+        last = self._imu_last
+        elapsed = None if last is None else t - last[0]
+        if last is not None and last[2] is not None and (not packet or elapsed <= 1e-12):
+            return last[2].copy()  # between packets, or the same packet asked again
         velocity = self._imu_velocity()
         rotation = self.data.site_xmat[self._imu_site].reshape(3, 3)
         gravity = self.model.opt.gravity
-        last = self._imu_last
-        if not packet and last is not None and last[2] is not None:
-            return last[2].copy()
-        if last is not None and t > last[0] + 1e-12:
-            force = rotation.T @ ((velocity - last[1]) / (t - last[0]) - gravity)
-        elif last is not None and last[2] is not None:
-            force = last[2]
+        if elapsed is None or elapsed <= 1e-12:
+            force = rotation.T @ -gravity  # no interval yet: the reading at rest
         else:
-            force = rotation.T @ -gravity
+            force = rotation.T @ ((velocity - last[1]) / elapsed - gravity)
         self._imu_last = (t, velocity, force)
         return force.copy()
 

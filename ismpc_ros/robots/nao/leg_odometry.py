@@ -180,9 +180,8 @@ class LegOdometry:
         self.anchor_yaw = 0.0
         self.anchor_side: int | None = None
         self.last: OdometryEstimate | None = None
-        #: the last packet's torso origin, CoM relative to the torso and torso velocity (the
-        #: fused one when the accelerometer is fused), odometry frame: the next packet's
-        #: differences start from them
+        #: the last packet's torso origin, CoM relative to the torso and fused torso velocity
+        #: (0 without the fusion), odometry frame: the next packet's differences start from them
         self._torso: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
@@ -254,10 +253,10 @@ class LegOdometry:
         if self.last is not None and t_s > self.last.t_s:
             dt = t_s - self.last.t_s
             difference = (com - self.last.com_position_m) / dt
-            if previous is not None:
+            tau = self.velocity_fusion_time_constant_s
+            if tau > 0.0 and previous is not None:
                 torso_velocity = (base - previous[0]) / dt  # odometry's
-                tau = self.velocity_fusion_time_constant_s
-                if tau > 0.0 and accel_mps2 is not None and np.all(np.isfinite(accel_mps2)):
+                if accel_mps2 is not None and np.all(np.isfinite(accel_mps2)):
                     # the accelerometer's integral, pulled toward odometry (gain dt / (tau +
                     # dt) per packet); then the CoM's place relative to the torso
                     predicted = previous[2] + (rotation @ np.asarray(accel_mps2) - _GRAVITY) * dt
