@@ -440,21 +440,24 @@ class IsMpc:
             structure = self._coupled = _CoupledStructure(self)
         turning = cache.turning(self)
 
-        # sigma_j at the samples, as build computes them, behind a column of ones
+        # sigma_j at the samples, as build computes them (a contiguous block: ufuncs writing
+        # through a strided view of it took half as long again)
         ramps = turning.ramps
-        sigma_with_one = structure.sigma_with_one[:, : ramps.shape[0]]
-        self._ramps_at(t_s, cache, sigma_with_one[:, 1:])
+        sigma = structure.sigma[:, : ramps.shape[0] - 1]
+        self._ramps_at(t_s, cache, sigma)
 
         # one product gives, per sample, M^T = [[mc, ms], [-ms, mc]] (M = (1 - sigma) R_{j-1}
         # + sigma R_j: sigma-weighted sums of the footsteps' cos and sin), the region center
         # relative to the ZMP but for the footstep variables' share, and that share's
         # weights negated, W'_j = sigma_{j+1} - sigma_j (footstep variable j is footstep j + 1);
-        # its first row (times the ones column) is the constant term
+        # ramps' first row is the constant term
         ox, oy = float(state[0, 2]), float(state[1, 2])
         (px0, py0), _ = cache.realized
         ramps[0, 4] = px0 - ox
         ramps[0, 5] = py0 - oy
-        np.matmul(sigma_with_one, ramps, out=structure.rows)
+        rows = structure.rows
+        np.matmul(sigma, ramps[1:], out=rows)
+        np.add(rows, ramps[0], out=rows)
 
         # ZMP rows: M^T (z_k - o - c_k), z_k - o = L Xdot, c_k's footstep share -W' X_f: with
         # each axis' columns together (velocities, then footsteps), every entry of the ZMP
@@ -602,9 +605,8 @@ class _CoupledStructure:
         self.cos_sin = self.rows[:, :2]  # (mc, ms)
         self.squares = np.zeros((c, 2))
         self.cos_squared, self.sin_squared = self.squares[:, 0], self.squares[:, 1]
-        #: per sample: 1, then sigma_j (the constant row and the ramps of _TurningData.ramps)
-        self.sigma_with_one = np.zeros((c, cap + 3))
-        self.sigma_with_one[:, 0] = 1.0
+        #: per sample: sigma_j (the ramps of _TurningData.ramps but its constant row)
+        self.sigma = np.zeros((c, cap + 2))
         self.center = np.zeros((2, c))
         self.half = np.zeros((2, c))
         self.scale2 = np.zeros(c)
@@ -696,7 +698,8 @@ class _CoupledStructure:
             if len(self._moves) > 64:  # irregular ticks: keep the memo small
                 self._moves.clear()
             index = self._moves[key] = self._move(shift, landed, f_in)
-        return np.take(self._codes, index, out=self._guess)
+        # the indexes are in range by construction: "clip" spares take's buffered copy
+        return np.take(self._codes, index, out=self._guess, mode="clip")
 
     def _move(self, shift: int, landed: int, f_in: int) -> np.ndarray:
         """Where guess reads each row in the previous codes (index m: the inactive sentinel)."""

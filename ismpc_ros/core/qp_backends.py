@@ -190,7 +190,7 @@ class DaqpBackend:
             return None
         signs = np.sign(lam, out=self._signs, casting="unsafe")  # -1, 0, 1: lower, -, upper
         signs += 1
-        return _CODE_OF_SIGN.take(signs, out=out)
+        return _CODE_OF_SIGN.take(signs, out=out, mode="clip")  # in range: no buffered copy
 
     @staticmethod
     def _result(x, exitflag: int, elapsed: float) -> QpResult:
