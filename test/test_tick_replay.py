@@ -50,7 +50,26 @@ def test_the_report_prints_a_row_per_walk(report):
     assert "differs" not in text
 
 
-def test_the_command_line_refuses_too_few_ticks():
+def test_a_noisy_measurement_reaches_is_mpc_and_the_replay_still_matches():
+    config = tick_replay.load_robot("nao")
+    velocity, omega = tick_replay.walks(config)["turn in place"]
+    clean, _ = tick_replay.capture(config, velocity, omega, 30)
+    noisy, answers = tick_replay.capture(config, velocity, omega, 30, state_noise=1e-3)
+    # the CoM position and velocity IS-MPC saw are noisy from the first tick
+    assert (noisy[0][2] - clean[0][2])[:, :2].std() > 1e-4
+    # the ZMP is IS-MPC's own state: the plant integrated the ZMP velocity it was given
+    delta = config.sampling_time_s
+    for k in range(29):
+        integrated = noisy[k][2][:, 2] + delta * answers[k][0]
+        assert noisy[k + 1][2][:, 2] == pytest.approx(integrated, abs=1e-12)
+    times, replayed = tick_replay.replay(config, noisy, 1, (ismpc,))
+    assert tick_replay._same(replayed[0], answers)
+
+
+@pytest.mark.parametrize(
+    "argv", [["--ticks", "5"], ["--state-noise", "nan"], ["--state-noise", "0.5"]]
+)
+def test_the_command_line_refuses_bad_arguments(argv):
     with pytest.raises(SystemExit) as exit_info:
-        tick_replay.main(["--ticks", "5"])
+        tick_replay.main(argv)
     assert exit_info.value.code == 2

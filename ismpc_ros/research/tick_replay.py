@@ -9,6 +9,11 @@ its tick as the gait generator node does, and keeps per tick the minimum over th
 wall time of ``IsMpc.solve``: the work, without the preemptions. It prints per walk the median
 and p99 of those minima and their ratios to the forward walk's.
 
+With ``--state-noise S`` the captured walks are closed on a noisy measurement: each tick's CoM
+position and velocity reach IS-MPC with Gaussian noise of S [m] and S [m/s] (seeded; the ZMP,
+IS-MPC's own state, is exact), as an estimator's would; the warm starts then meet the active-set
+changes a robot's ticks meet, which the noise-free LIP loop spares them.
+
 With ``--baseline FILE`` (a copy of ``core/ismpc.py``, e.g. from ``git show REV:...``) it
 compares two implementations on the same ticks, solved alternately tick by tick (the order
 swapped every tick and round, so that a drift of the host's speed falls on both), and prints the
@@ -16,13 +21,14 @@ median over the ticks of the per-tick ratio (this tree over the baseline): the f
 for an optimization on a machine whose speed drifts.
 
 ``python -m ismpc_ros.research.tick_replay [--robot nao hrp4] [--ticks N] [--rounds R]
-[--baseline FILE]``. No ROS.
+[--state-noise S] [--baseline FILE]``. No ROS.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import time
 from pathlib import Path
 from types import ModuleType
@@ -51,16 +57,27 @@ def capture(
     velocity_mps: tuple[float, float] | None,
     yaw_rate_rad_s: float,
     num_ticks: int,
+    state_noise: float = 0.0,
+    seed: int = 0,
 ) -> tuple[list[Tick], list[np.ndarray]]:
-    """The ticks of a closed-loop walk and the ZMP velocities IS-MPC gave at each."""
+    """The ticks of a closed-loop walk and the ZMP velocities IS-MPC gave at each.
+
+    With state_noise, IS-MPC sees each tick's CoM position and velocity with Gaussian noise
+    of that standard deviation ([m], [m/s]) and the walk is closed on what it computed.
+    """
     loop = ClosedLoop(config, velocity_mps, yaw_rate_rad_s=yaw_rate_rad_s)
     mpc = loop.gait.mpc
     solve = mpc.solve
     ticks: list[Tick] = []
     answers: list[np.ndarray] = []
+    rng = np.random.default_rng(seed)
+    noise_scale = np.array([state_noise, state_noise, 0.0])  # the ZMP is IS-MPC's own
 
     def recording(t_s: float, plan: FootstepPlan, state: np.ndarray) -> ismpc.MpcSolution:
-        ticks.append((t_s, plan, np.array(state, dtype=float)))
+        state = np.array(state, dtype=float)
+        if state_noise > 0.0:
+            state += rng.standard_normal(state.shape) * noise_scale
+        ticks.append((t_s, plan, state))
         solution = solve(t_s, plan, state)
         answers.append(solution.zmp_velocities_mps.copy() if solution.found else None)
         return solution
@@ -114,18 +131,27 @@ def replay(
 
 
 def run(
-    robots: list[str], num_ticks: int, rounds: int, baseline: str | None = None
+    robots: list[str],
+    num_ticks: int,
+    rounds: int,
+    baseline: str | None = None,
+    state_noise: float = 0.0,
 ) -> dict[str, Any]:
     """Capture and replay every walk of every robot; the figures of format_report."""
     modules: tuple[ModuleType, ...] = (ismpc,)
     if baseline is not None:
         modules = (ismpc, load_baseline(baseline))
-    report: dict[str, Any] = {"ticks": num_ticks, "rounds": rounds, "baseline": baseline}
+    report: dict[str, Any] = {
+        "ticks": num_ticks,
+        "rounds": rounds,
+        "baseline": baseline,
+        "state_noise": state_noise,
+    }
     for robot in robots:
         config = load_robot(robot)
         rows = {}
         for name, (velocity, omega) in walks(config).items():
-            ticks, captured = capture(config, velocity, omega, num_ticks)
+            ticks, captured = capture(config, velocity, omega, num_ticks, state_noise)
             times, answers = replay(config, ticks, rounds, modules)
             us = times * 1e6
             row: dict[str, Any] = {
@@ -168,6 +194,7 @@ def format_report(report: dict[str, Any]) -> str:
         f"IS-MPC ticks replayed: {report['ticks']} closed-loop ticks per walk, the minimum of "
         f"{report['rounds']} rounds per tick (wall time of IsMpc.solve, each plan prepared "
         "before its tick)"
+        + (f"; CoM measured with noise {report['state_noise']:g}" if report["state_noise"] else "")
     ]
     paired = report["baseline"] is not None
     for robot, rows in report.items():
@@ -202,10 +229,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ticks", type=int, default=1000)
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--baseline", default=None, help="a copy of core/ismpc.py to compare")
+    parser.add_argument(
+        "--state-noise", type=float, default=0.0, help="CoM measurement noise [m], [m/s]"
+    )
     args = parser.parse_args(argv)
     if args.ticks < 10 or args.rounds < 1:
         parser.error("--ticks must be at least 10 and --rounds at least 1")
-    print(format_report(run(args.robot, args.ticks, args.rounds, args.baseline)))
+    if not (math.isfinite(args.state_noise) and 0.0 <= args.state_noise <= 0.01):
+        parser.error("--state-noise must be in [0, 0.01]")
+    report = run(args.robot, args.ticks, args.rounds, args.baseline, args.state_noise)
+    print(format_report(report))
     return 0
 
 
