@@ -59,7 +59,7 @@ def capture(
     num_ticks: int,
     state_noise: float = 0.0,
     seed: int = 0,
-) -> tuple[list[Tick], list[np.ndarray]]:
+) -> tuple[list[Tick], list[np.ndarray | None]]:
     """The ticks of a closed-loop walk and the ZMP velocities IS-MPC gave at each.
 
     With state_noise, IS-MPC sees each tick's CoM position and velocity with Gaussian noise
@@ -69,7 +69,7 @@ def capture(
     mpc = loop.gait.mpc
     solve = mpc.solve
     ticks: list[Tick] = []
-    answers: list[np.ndarray] = []
+    answers: list[np.ndarray | None] = []
     rng = np.random.default_rng(seed)
     noise_scale = np.array([state_noise, state_noise, 0.0])  # the ZMP is IS-MPC's own
 
