@@ -20,7 +20,7 @@ swapped every tick and round, so that a drift of the host's speed falls on both)
 median over the ticks of the per-tick ratio (this tree over the baseline): the figure to quote
 for an optimization on a machine whose speed drifts.
 
-``python -m ismpc_ros.research.tick_replay [--robot nao hrp4] [--ticks N] [--rounds R]
+``python -m ismpc_ros.research.tick_replay [--robot ROBOT ...] [--ticks N] [--rounds R]
 [--state-noise S] [--baseline FILE]``. No ROS.
 """
 
@@ -40,7 +40,7 @@ from ..core import ismpc
 from ..core.config import RobotConfig
 from ..core.footsteps import FootstepPlan
 from ..core.simulation import ClosedLoop
-from ..robots import load_robot
+from ..robots import known_robots, load_robot
 from .bench import turning_walks
 
 #: one tick as IsMpc.solve received it: time [s], plan, LIP state (2, 3)
@@ -225,7 +225,7 @@ def format_report(report: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Command line: capture, replay, print."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--robot", nargs="+", choices=("nao", "hrp4"), default=["nao", "hrp4"])
+    parser.add_argument("--robot", nargs="+", choices=known_robots(), default=known_robots())
     parser.add_argument("--ticks", type=int, default=1000)
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--baseline", default=None, help="a copy of core/ismpc.py to compare")
