@@ -50,6 +50,11 @@ def turning_walks(config: RobotConfig) -> dict[str, tuple[tuple[float, float], f
     }
 
 
+def bench_walks(config: RobotConfig) -> dict[str, tuple[tuple[float, float] | None, float]]:
+    """The forward walk (None: the config's velocity, no turn), then the turning walks."""
+    return {"forward": (None, 0.0), **turning_walks(config)}
+
+
 def bench_ismpc(
     config: RobotConfig,
     backend: str,
@@ -184,9 +189,9 @@ def run_bench(
         rows = [bench_ismpc(config, name, ticks) for name in names]
         # the turning walks beside a forward walk measured just before them, so that their
         # ratios to it compare figures of the same minute on a machine whose load changes
-        turning = [bench_ismpc(config, config.qp_backend, ticks)] + [
+        turning = [
             bench_ismpc(config, config.qp_backend, ticks, velocity, yaw_rate, walk)
-            for walk, (velocity, yaw_rate) in turning_walks(config).items()
+            for walk, (velocity, yaw_rate) in bench_walks(config).items()
         ]
         report["ismpc"][robot] = {
             "sampling_time_s": config.sampling_time_s,

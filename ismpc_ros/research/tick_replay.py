@@ -2,8 +2,8 @@
 
 ``make bench`` times each tick once, in the closed loop, where the plant runs between ticks
 (the QP's data are cold) and a loaded machine's preemptions land in the p99. This benchmark
-captures the ticks of each of the bench's walks (forward and the turning walks of
-``bench.turning_walks``: time, plan and LIP state at every ``IsMpc.solve`` of a closed loop),
+captures the ticks of each of the bench's walks (``bench.bench_walks``: forward and turning;
+time, plan and LIP state at every ``IsMpc.solve`` of a closed loop),
 then replays them through fresh ``IsMpc`` objects for several rounds, each plan prepared before
 its tick as the gait generator node does, and keeps per tick the minimum over the rounds of the
 wall time of ``IsMpc.solve``: the work, without the preemptions. It prints per walk the median
@@ -41,15 +41,14 @@ from ..core.config import RobotConfig
 from ..core.footsteps import FootstepPlan
 from ..core.simulation import ClosedLoop
 from ..robots import known_robots, load_robot
-from .bench import turning_walks
+from .bench import bench_walks
 
 #: one tick as IsMpc.solve received it: time [s], plan, LIP state (2, 3)
 Tick = tuple[float, FootstepPlan, np.ndarray]
 
 
-def walks(config: RobotConfig) -> dict[str, tuple[tuple[float, float] | None, float]]:
-    """The bench's walks: the forward walk (the config's velocity), then the turning ones."""
-    return {"forward": (None, 0.0), **turning_walks(config)}
+#: the bench's walks: name -> (velocity or None, yaw rate)
+walks = bench_walks
 
 
 def capture(
