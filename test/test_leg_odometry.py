@@ -87,7 +87,10 @@ def test_the_support_switch_does_not_move_the_estimate(model):
     assert (before.support_side, after.support_side) == (LEFT, RIGHT)
     np.testing.assert_allclose(after.com_position_m, before.com_position_m, atol=1e-6)
     np.testing.assert_allclose(after.com_velocity_mps, 0.0, atol=1e-3)
-    np.testing.assert_allclose(odometry.anchor_position[:2], world.right_sole.translation[:2])
+    # atol: the sole's x is a numerical zero (3e-11 m) whose last bits differ between CPUs
+    np.testing.assert_allclose(
+        odometry.anchor_position[:2], world.right_sole.translation[:2], rtol=0, atol=1e-9
+    )
 
 
 def test_the_velocity_is_the_difference_of_the_positions(model):
