@@ -366,3 +366,138 @@ def test_a_prepared_plan_leaves_its_ticks_no_per_plan_work_and_the_same_solution
     assert len(plans) >= 5  # landings, each a new plan to prepare
     coupled = plain._coupled is not None
     assert coupled == (walk in ("circle", "in place"))
+
+
+def quarter_turn_ticks(robot: str) -> list:
+    """(t, plan, state) as the closed loop's IS-MPC got them, turning 90 degrees in place."""
+    cfg = robot_config(robot)
+    loop = ClosedLoop(cfg, footstep_plan=turn_in_place_footsteps(cfg, math.pi / 2))
+    given = []
+    solve = loop.mpc.solve
+
+    def record(t, plan, state):
+        given.append((t, plan, np.array(state)))
+        return solve(t, plan, state)
+
+    loop.mpc.solve = record
+    for _ in range(int(round(4.0 / cfg.sampling_time_s))):
+        assert "fell" not in loop.step()
+    return given
+
+
+def prepared_walk_ticks(robot: str, walk: str) -> list:
+    """The ticks of a walk as the closed loop's IS-MPC got them (plan objects kept)."""
+    if walk == "quarter turn":
+        return quarter_turn_ticks(robot)
+    if walk in ("forward", "common yaw"):
+        ticks = solved_ticks(robot, ((0.1, 0.0), 0.0))
+        return with_common_yaw(ticks, 0.7) if walk == "common yaw" else ticks
+    return solved_ticks(robot, WALKS[walk])
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("walk", ["forward", "common yaw", "circle", "in place", "quarter turn"])
+def test_a_prepared_tick_is_the_unprepared_tick_to_the_bit(robot, walk):
+    # prepare(plan, t) builds the tick's QP matrices and costs (and the coupled QP's guess) and
+    # hands them to DAQP before the state comes; the tick then writes the bounds and DAQP
+    # finishes. Oracle: the same ticks through an IsMpc that prepares nothing (itself checked
+    # against the QP written out and against quadprog above, and the per-axis path against the
+    # paper's figures): every solution equal to the bit, and every tick took the prepared path,
+    # per-axis, one-yaw and coupled alike, but the first of each path
+    cfg = robot_config(robot)
+    ticks = prepared_walk_ticks(robot, walk)
+    plain, prepared = IsMpc(cfg), IsMpc(cfg)
+    taken = 0
+    kinds = set()
+    for t, plan, state in ticks:
+        expected = plain.solve(t, plan, state)
+        prepared.prepare(plan, t)
+        got = prepared.solve(t, plan, state)
+        assert expected.found and got.found
+        assert not expected.prepared
+        assert np.array_equal(got.zmp_velocities_mps, expected.zmp_velocities_mps)
+        assert np.array_equal(got.footsteps_in_world, expected.footsteps_in_world)
+        taken += got.prepared
+        kinds.add(common_yaw(plan) is None)
+    # the first tick of each QP path (per-axis, coupled) has no DAQP workspace to update yet
+    assert taken == len(ticks) - len(kinds)
+    assert (True in kinds) == (walk in ("circle", "in place", "quarter turn"))
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("walk", ["forward", "circle"])
+def test_a_prepared_tick_not_met_is_dropped_and_the_tick_solved_in_full(robot, walk):
+    # what a prepared tick does not match (another time, another plan object, a prepare or a
+    # solve in between) is built and solved in full, and the solver's workspace, updated by
+    # the unused preparation, still gives the unprepared solution to the bit
+    cfg = robot_config(robot)
+    ticks = prepared_walk_ticks(robot, walk)
+    plain, prepared = IsMpc(cfg), IsMpc(cfg)
+    delta = cfg.sampling_time_s
+    paths = []
+    for k, (t, plan, state) in enumerate(ticks):
+        case = k % 5
+        if case == 1:
+            prepared.prepare(plan, t + delta)  # the next tick's time
+        elif case == 2:
+            copy = FootstepPlan(
+                plan.positions_in_world,
+                plan.sides,
+                plan.landing_times_s,
+                plan.ds_end_times_s,
+                plan.yaws_in_world_rad,
+            )
+            prepared.prepare(copy, t)  # an equal plan, another object
+        elif case == 3:
+            prepared.prepare(plan, t)
+            prepared.prepare(plan)  # a later prepare drops the prepared tick
+        elif case == 4:
+            prepared.prepare(plan, t)
+            # a solve in between (the walk's first tick again, given to both IsMpcs alike)
+            first_t, first_plan, first_state = ticks[0]
+            prepared.solve(first_t, first_plan, first_state)
+            plain.solve(first_t, first_plan, first_state)
+        else:
+            prepared.prepare(plan, t)
+        expected = plain.solve(t, plan, state)
+        got = prepared.solve(t, plan, state)
+        assert expected.found and got.found
+        assert np.array_equal(got.zmp_velocities_mps, expected.zmp_velocities_mps), (k, case)
+        paths.append((case, got.prepared))
+    assert {prepared_ for case, prepared_ in paths if case in (1, 2, 3, 4)} == {False}
+    assert sum(prepared_ for case, prepared_ in paths if case == 0) >= len(ticks) // 5 - 1
+
+
+def test_daqp_solves_a_prepared_problem_as_the_whole_one():
+    # the same QP through solve and through prepare + solve_prepared: the same bits; nothing
+    # to prepare before DAQP has a workspace, nor for backends without one
+    h = np.array([2.0, 2.0, 2.0])
+    f = np.array([-4.0, 6.0, 0.0])
+    a = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    lower = np.array([0.0, -INFINITE_BOUND, -1.0, -5.0])
+    upper = np.array([0.0, 1.0, INFINITE_BOUND, 5.0])
+    whole, split = DaqpBackend(h, 4, num_equalities=1), DaqpBackend(h, 4, num_equalities=1)
+    assert not split.prepare(f, a)  # no workspace yet
+    with pytest.raises(RuntimeError):
+        split.solve_prepared(lower, upper)
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        f_k = f + rng.normal(0.0, 2.0, 3)
+        a_k = a.copy()
+        a_k[1:, :] += np.diag(rng.uniform(-0.5, 0.5, 3))
+        a_k[0, :] = 1.0  # the equality row
+        shift = rng.normal(0.0, 1.0)
+        lower_k, upper_k = lower.copy(), upper.copy()
+        lower_k[0] = upper_k[0] = shift
+        guess = None if k % 3 == 0 else rng.choice([0, 1, 3], 4).astype(np.int32)
+        expected = whole.solve(f_k, a_k, lower_k, upper_k, working_set=guess)
+        if k == 0:
+            got = split.solve(f_k, a_k, lower_k, upper_k, working_set=guess)
+        else:
+            assert split.prepare(f_k, a_k, working_set=guess)
+            got = split.solve_prepared(lower_k, upper_k)
+        assert expected.found and got.found
+        assert np.array_equal(got.x, expected.x), k
+        assert split.iterations == whole.iterations
+    other = make_backend("quadprog", h, 4)
+    assert not other.prepare(f, a)

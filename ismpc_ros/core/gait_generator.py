@@ -62,9 +62,12 @@ class GaitGenerator:
         self.swing = self._new_swing()
         return self.feet[side]
 
-    def prepare(self, plan: FootstepPlan) -> None:
-        """Build IS-MPC's per-plan data ahead of the tick that will use this plan object."""
-        self.mpc.prepare(plan)
+    def prepare(self, plan: FootstepPlan, t_s: float | None = None) -> None:
+        """Build IS-MPC's per-plan data ahead of the tick that will use this plan object.
+
+        With t_s, that tick's state-independent part too (IsMpc.prepare).
+        """
+        self.mpc.prepare(plan, t_s)
 
     def solve(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
         """IS-MPC at t_s; remembers the solution when one is found."""

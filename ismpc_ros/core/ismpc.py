@@ -27,6 +27,12 @@ center, inside the two feet's convex hull. Rotated boxes couple x and y, so
 - any other plan (a turn under way in the window) is one coupled QP over both axes: the ZMP
   velocities and footsteps of x and y, two stability equalities, two rows per ZMP sample (the
   region's two axes) and two per footstep (the kinematic box in the previous footstep's frame).
+
+Only the QPs' bounds depend on the state: their matrices and costs (and the coupled QP's
+working-set guess) depend on the tick's time and plan. prepare(plan, t_s), called when the
+candidate timing comes (before the state's STA is done), builds them and has DAQP form its side
+of the problem; the tick that follows with that plan object writes the bounds and lets DAQP
+finish, to the same bits (doc/turning.md, "The matrix before the state").
 """
 
 from __future__ import annotations
@@ -69,6 +75,7 @@ class MpcSolution:
         "build_time_s",
         "solve_time_s",
         "cpu_time_s",
+        "prepared",
         "_solutions",
         "_zmp_origin",
         "_footstep_origin",
@@ -89,6 +96,7 @@ class MpcSolution:
         build_time_s: float,
         solve_time_s: float,
         cpu_time_s: float = 0.0,
+        prepared: bool = False,
     ) -> None:
         self.found = found
         self.status = status
@@ -98,6 +106,9 @@ class MpcSolution:
         self.solve_time_s = solve_time_s
         #: the thread's CPU time over build and solve [s] (wall time less preemption)
         self.cpu_time_s = cpu_time_s
+        #: the tick's matrix was prepared before the state came (IsMpc.prepare with t_s): build
+        #: and solve times are then the bounds and the solver's feedback part only
+        self.prepared = prepared
         self._solutions = solutions
         self._zmp_origin = zmp_origin_m
         self._footstep_origin = footstep_origin_m
@@ -176,6 +187,11 @@ class IsMpc:
         self._yaw_kind: tuple[FootstepPlan, float | None] | None = None
         #: the last plan prepare built everything for, and its cache
         self._prepared: tuple[FootstepPlan, _PlanCache] | None = None
+        #: the tick prepare(plan, t_s) made ready: t_s, the plan solved (a one-yaw plan turned),
+        #: the coupled structure or the per-axis backends it was handed to, the cache, F
+        self._prepared_tick: (
+            tuple[float, FootstepPlan, _CoupledStructure | list[QpBackend], _PlanCache, int] | None
+        ) = None
         n = c + max_footsteps
         m = 1 + c + max_footsteps
         a = np.zeros((m, n))
@@ -216,7 +232,7 @@ class IsMpc:
         increments = plan.positions_in_world[1:] - plan.positions_in_world[:-1]
         return plan.positions_in_world[0] * self._decay_horizon + ramps @ increments
 
-    def prepare(self, plan: FootstepPlan) -> None:
+    def prepare(self, plan: FootstepPlan, t_s: float | None = None) -> None:
         """Build now what the first tick of this plan object would otherwise pay for.
 
         The plan cache with its anticipative-tail sums and, for a plan with yaws, its kind
@@ -225,10 +241,20 @@ class IsMpc:
         node calls it when the candidate timing comes, while the STA node works on it: a
         landing tick then costs about what the others do. Another plan given to solve is
         prepared there, as before; only one plan is kept prepared.
+
+        With t_s, the plan's tick at t_s is prepared too: what of its QPs does not depend on
+        the state (the matrices, the linear costs, the coupled QP's working-set guess) is
+        built and handed to the solver, which forms its side of the problem (and factorizes the
+        guessed working set); solve(t_s, plan, state) with this plan object then writes the
+        bounds the state gives and solves, to the same bits as an unprepared tick. Any other
+        call of solve or prepare drops it.
         """
+        self._prepared_tick = None
         prepared = self._prepared
         if prepared is not None and prepared[0] is plan and prepared[1] is self._cache:
-            return  # its cache is still the one in use: nothing to build
+            if t_s is not None:
+                self._prepare_tick(t_s, plan)
+            return  # its cache is still the one in use: nothing more to build
         given = plan
         kind = 0.0 if plan.yaws_in_world_rad is None else self._kind_of(plan)
         if kind is not None and kind != 0.0:
@@ -250,6 +276,30 @@ class IsMpc:
             for f_in in {min(max(first - 1, 0), self._capacity) for first in firsts}:
                 turning.kinematic_bounds(f_in)
         self._prepared = (given, cache)
+        if t_s is not None:
+            self._prepare_tick(t_s, given)
+
+    def _prepare_tick(self, t_s: float, plan: FootstepPlan) -> None:
+        """The tick at t_s up to the state: its QPs' matrices and costs handed to the solver.
+
+        The coupled QP with its working-set guess; the per-axis QPs (a straight plan, or the
+        one-yaw plan turned into its footsteps' frame, as solve turns it) with DAQP's own
+        warm start. Nothing is kept when a backend cannot prepare.
+        """
+        kind = 0.0 if plan.yaws_in_world_rad is None else self._kind_of(plan)
+        if kind is None:
+            f_in, cache = self._coupled_matrix(t_s, plan)
+            structure = self._coupled
+            guess = structure.guess(t_s, cache.landings, f_in)
+            if structure.backend.prepare(cache.turning(self).f, structure.a, working_set=guess):
+                self._prepared_tick = (t_s, plan, structure, cache, f_in)
+            return
+        if kind != 0.0:
+            plan = self._turned_plan(plan, kind)
+        f_in, cache = self._axes_matrix(t_s, plan)
+        backends = self._backends
+        if all(backend.prepare(cache.f[axis], self._a) for axis, backend in enumerate(backends)):
+            self._prepared_tick = (t_s, plan, backends, cache, f_in)
 
     def _kind_of(self, plan: FootstepPlan) -> float | None:
         """common_yaw of the plan, memoized for the last plan object given."""
@@ -291,6 +341,15 @@ class IsMpc:
         problems' arrays are buffers of this object, overwritten by the next call. This is the
         hot path: every numpy call costs microseconds, so it makes few.
         """
+        self._prepared_tick = None  # its matrix is about to be overwritten
+        f_in, cache = self._axes_matrix(t_s, plan)
+        return self._axes_bounds(t_s, cache, f_in, state)
+
+    def _axes_matrix(self, t_s: float, plan: FootstepPlan) -> tuple[int, _PlanCache]:
+        """Write what of the per-axis QPs at t_s does not depend on the state; F and the cache.
+
+        The footstep block of A (sigma) and the kinematic bounds. F is returned uncapped.
+        """
         c = self._c
         horizon_end = t_s + self.horizon_s
         cache = self._plan_cache(plan)
@@ -304,6 +363,21 @@ class IsMpc:
         sigma = self._sigma
         np.subtract(sigma[:, 2:], sigma[:, 1:-1], out=self._a_footsteps)
 
+        lower, upper = self._lower, self._upper
+        kin = c + 1
+        lower[:, kin:] = cache.kin_lower
+        upper[:, kin:] = cache.kin_upper
+        if f_in < self._capacity:
+            lower[:, kin + f_in :] = -INFINITE_BOUND  # footsteps beyond the horizon are free
+            upper[:, kin + f_in :] = INFINITE_BOUND
+        return f_in, cache
+
+    def _axes_bounds(
+        self, t_s: float, cache: _PlanCache, f_in: int, state: np.ndarray
+    ) -> tuple[AxisProblem, AxisProblem, int]:
+        """The bounds of the per-axis QPs at t_s that the state gives, and the problems."""
+        c = self._c
+        sigma = self._sigma
         ox, oy = float(state[0, 2]), float(state[1, 2])
         (px0, py0), (px1, py1) = cache.realized
         # region center relative to the ZMP, with footsteps relative to x_f^0:
@@ -314,7 +388,7 @@ class IsMpc:
         zmp_lower += ((px0 - ox - self._half_zmp[0, 0],), (py0 - oy - self._half_zmp[1, 0],))
         np.add(zmp_lower, cache.zmp_width, out=upper[:, 1 : c + 1])
 
-        tail_x, tail_y = cache.tail(t_s, horizon_end)
+        tail_x, tail_y = cache.tail(t_s, t_s + self.horizon_s)
         decay = self._decay_horizon
         inv_eta = 1.0 / self.eta
         lower[0, 0] = upper[0, 0] = (
@@ -323,13 +397,6 @@ class IsMpc:
         lower[1, 0] = upper[1, 0] = (
             float(state[1, 0]) + float(state[1, 1]) * inv_eta - oy - (tail_y - oy * decay)
         )
-
-        kin = c + 1
-        lower[:, kin:] = cache.kin_lower
-        upper[:, kin:] = cache.kin_upper
-        if f_in < self._capacity:
-            lower[:, kin + f_in :] = -INFINITE_BOUND  # footsteps beyond the horizon are free
-            upper[:, kin + f_in :] = INFINITE_BOUND
 
         f = cache.f
         return (
@@ -354,10 +421,25 @@ class IsMpc:
     def _solve_axes(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
         cpu = time.thread_time()
         started = time.perf_counter()
-        px, py, f_in = self.build(t_s, plan, state)
-        built = time.perf_counter()
-        rx = self._backends[0].solve(px.f, px.a, px.lower, px.upper)
-        ry = self._backends[1].solve(py.f, py.a, py.lower, py.upper) if rx.found else rx
+        prepared = self._prepared_tick
+        self._prepared_tick = None
+        backends = self._backends
+        if (
+            prepared is not None
+            and prepared[0] == t_s
+            and prepared[1] is plan
+            and prepared[2] is backends
+        ):
+            px, py, f_in = self._axes_bounds(t_s, prepared[3], prepared[4], state)
+            built = time.perf_counter()
+            rx = backends[0].solve_prepared(px.lower, px.upper)
+            ry = backends[1].solve_prepared(py.lower, py.upper) if rx.found else rx
+        else:
+            prepared = None
+            px, py, f_in = self.build(t_s, plan, state)
+            built = time.perf_counter()
+            rx = backends[0].solve(px.f, px.a, px.lower, px.upper)
+            ry = backends[1].solve(py.f, py.a, py.lower, py.upper) if rx.found else rx
         solved = time.perf_counter()
         cpu = time.thread_time() - cpu
         zmp_origin = (px.zmp_origin_m, py.zmp_origin_m)
@@ -376,6 +458,7 @@ class IsMpc:
                 built - started,
                 solved - built,
                 cpu,
+                prepared is not None,
             )
         return MpcSolution(
             True,
@@ -389,6 +472,7 @@ class IsMpc:
             built - started,
             solved - built,
             cpu,
+            prepared is not None,
         )
 
     # --- turning -----------------------------------------------------------------------------
@@ -417,6 +501,7 @@ class IsMpc:
             solution.build_time_s,
             solution.solve_time_s,
             solution.cpu_time_s,
+            solution.prepared,
         )
 
     def build_coupled(
@@ -428,6 +513,18 @@ class IsMpc:
         next call. The hot path of a turning walk: a dozen numpy calls, each writing a whole
         block of the problem through a view prepared once (_CoupledStructure); what depends on
         the plan only (each footstep's cos and sin, the kinematic rows) is in _TurningData.
+        The matrix and the bounds are written apart (_coupled_matrix, _coupled_bounds): only
+        the bounds depend on the state, and a prepared tick writes them alone.
+        """
+        self._prepared_tick = None  # its matrix is about to be overwritten
+        f_in, cache = self._coupled_matrix(t_s, plan)
+        return self._coupled_bounds(t_s, cache, f_in, state)
+
+    def _coupled_matrix(self, t_s: float, plan: FootstepPlan) -> tuple[int, _PlanCache]:
+        """Write what of the coupled QP at t_s does not depend on the state; F and the cache.
+
+        A and the kinematic bounds go into the structure's buffers, sigma and the ramps'
+        product into its rows. F is returned uncapped.
         """
         horizon_end = t_s + self.horizon_s
         cache = self._plan_cache(plan)
@@ -442,22 +539,16 @@ class IsMpc:
 
         # sigma_j at the samples, as build computes them (a contiguous block: ufuncs writing
         # through a strided view of it took half as long again)
-        ramps = turning.ramps
-        sigma = structure.sigma[:, : ramps.shape[0] - 1]
+        sigma = structure.sigma[:, : turning.ramps.shape[0] - 1]
         self._ramps_at(t_s, cache, sigma)
 
         # one product gives, per sample, M^T = [[mc, ms], [-ms, mc]] (M = (1 - sigma) R_{j-1}
         # + sigma R_j: sigma-weighted sums of the footsteps' cos and sin), the region center
         # relative to the ZMP but for the footstep variables' share, and that share's
         # weights negated, W'_j = sigma_{j+1} - sigma_j (footstep variable j is footstep j + 1);
-        # ramps' first row is the constant term
-        ox, oy = float(state[0, 2]), float(state[1, 2])
-        (px0, py0), _ = cache.realized
-        ramps[0, 4] = px0 - ox
-        ramps[0, 5] = py0 - oy
-        rows = structure.rows
-        np.matmul(sigma, ramps[1:], out=rows)
-        np.add(rows, ramps[0], out=rows)
+        # the ramps' first row is the constant term. The center columns are written again
+        # by _coupled_bounds, with the state's ZMP; the others do not depend on it.
+        self._ramps_product(structure, turning)
 
         # ZMP rows: M^T (z_k - o - c_k), z_k - o = L Xdot, c_k's footstep share -W' X_f: with
         # each axis' columns together (velocities, then footsteps), every entry of the ZMP
@@ -465,6 +556,35 @@ class IsMpc:
         # view (row axis, sample, column axis, column)
         np.copyto(structure.weights_in_g, structure.minus_weights)
         np.multiply(structure.rotation_4d, structure.g_4d, out=structure.zmp_block)
+        structure.bounds[:, structure.kin_rows] = turning.kinematic_bounds(f_in)
+        return f_in, cache
+
+    @staticmethod
+    def _ramps_product(structure: _CoupledStructure, turning: _TurningData) -> None:
+        """The structure's rows: sigma times the ramps, plus their constant row."""
+        ramps = turning.ramps
+        sigma = structure.sigma[:, : ramps.shape[0] - 1]
+        rows = structure.rows
+        np.matmul(sigma, ramps[1:], out=rows)
+        np.add(rows, ramps[0], out=rows)
+
+    def _coupled_bounds(
+        self, t_s: float, cache: _PlanCache, f_in: int, state: np.ndarray
+    ) -> tuple[CoupledProblem, int]:
+        """The bounds of the coupled QP at t_s that the state gives, and the problem.
+
+        The ZMP rows' bounds (the region centers relative to the state's ZMP) and the
+        stability equalities; A, sigma and the kinematic bounds are _coupled_matrix's.
+        """
+        structure = self._coupled
+        turning = cache.turning(self)
+        ox, oy = float(state[0, 2]), float(state[1, 2])
+        (px0, py0), _ = cache.realized
+        ramps = turning.ramps
+        ramps[0, 4] = px0 - ox
+        ramps[0, 5] = py0 - oy
+        self._ramps_product(structure, turning)  # the same rows, the centers from this ZMP
+
         # bounds M^T c_k -+ s^2 d_z / 2 (M^T M = s^2 I)
         center, half, scale2 = structure.center, structure.half, structure.scale2
         np.einsum("krj,kj->rk", structure.rotation, structure.center_rows, out=center)
@@ -476,7 +596,7 @@ class IsMpc:
         np.subtract(center, half, out=structure.zmp_lower)
         np.add(center, half, out=structure.zmp_upper)
 
-        tail_x, tail_y = cache.tail(t_s, horizon_end)
+        tail_x, tail_y = cache.tail(t_s, t_s + self.horizon_s)
         decay = self._decay_horizon
         inv_eta = 1.0 / self.eta
         bounds[0, 0] = bounds[1, 0] = (
@@ -485,7 +605,6 @@ class IsMpc:
         bounds[0, 1] = bounds[1, 1] = (
             float(state[1, 0]) + float(state[1, 1]) * inv_eta - oy - (tail_y - oy * decay)
         )
-        bounds[:, structure.kin_rows] = turning.kinematic_bounds(f_in)
         return (
             CoupledProblem(
                 turning.f, structure.a, bounds[0], bounds[1], (ox, oy), cache.realized[1]
@@ -498,18 +617,34 @@ class IsMpc:
 
         Any plan may be given: for a straight one it is the per-axis QPs stacked. The solver
         starts from the previous tick's active rows moved with the horizon (_CoupledStructure.
-        guess): the same solution, to the solver's tolerance, in fewer iterations.
+        guess): the same solution, to the solver's tolerance, in fewer iterations. A tick that
+        prepare(plan, t_s) made ready (this plan object, this t_s) writes the bounds only and
+        has the solver finish (MpcSolution.prepared); the solution is the same to the bit.
         """
         cpu = time.thread_time()
         started = time.perf_counter()
-        problem, f_in = self.build_coupled(t_s, plan, state)
-        structure = self._coupled
-        cache = self._cache
-        guess = structure.guess(t_s, cache.landings, f_in)
-        built = time.perf_counter()
-        result = structure.backend.solve(
-            problem.f, problem.a, problem.lower, problem.upper, working_set=guess
-        )
+        prepared = self._prepared_tick
+        if (
+            prepared is not None
+            and prepared[0] == t_s
+            and prepared[1] is plan
+            and prepared[2] is self._coupled
+        ):
+            self._prepared_tick = None
+            _, _, structure, cache, f_in = prepared
+            problem, f_in = self._coupled_bounds(t_s, cache, f_in, state)
+            built = time.perf_counter()
+            result = structure.backend.solve_prepared(problem.lower, problem.upper)
+        else:
+            prepared = None
+            problem, f_in = self.build_coupled(t_s, plan, state)
+            structure = self._coupled
+            cache = self._cache
+            guess = structure.guess(t_s, cache.landings, f_in)
+            built = time.perf_counter()
+            result = structure.backend.solve(
+                problem.f, problem.a, problem.lower, problem.upper, working_set=guess
+            )
         solved = time.perf_counter()
         cpu = time.thread_time() - cpu
         solutions = None
@@ -532,6 +667,7 @@ class IsMpc:
             built - started,
             solved - built,
             cpu,
+            prepared is not None,
         )
 
 

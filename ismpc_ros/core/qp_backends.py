@@ -87,6 +87,17 @@ class QpBackend(Protocol):
         """The rows active at the last solution, coded as the guess of solve (None: unknown)."""
         ...
 
+    def prepare(self, f: np.ndarray, a: np.ndarray, working_set: np.ndarray | None = None) -> bool:
+        """Take the next solve's cost, matrix and guess before its bounds (False: not done).
+
+        A backend that returns True solves that problem at solve_prepared(lower, upper).
+        """
+        ...
+
+    def solve_prepared(self, lower: np.ndarray, upper: np.ndarray) -> QpResult:
+        """Solve the prepared problem with these bounds (only after prepare returned True)."""
+        ...
+
 
 class DaqpBackend:
     """DAQP dual active-set solver.
@@ -121,6 +132,7 @@ class DaqpBackend:
         self._guess = self._sense.copy()  # the working set handed to DAQP
         self._signs = np.zeros_like(self._sense)
         self._lam: np.ndarray | None = None  # multipliers of the last solution
+        self._prepared: tuple[np.ndarray, np.ndarray] | None = None  # f, a of prepare
         #: DAQP's iterations in the last solve (its retry from scratch included)
         self.iterations = 0
 
@@ -144,6 +156,7 @@ class DaqpBackend:
         guess gives the same solution, to DAQP's tolerance; a good one saves iterations.
         """
         started = time.perf_counter()
+        self._prepared = None
         if not self._warm_start:
             x, _, exitflag, info = self._daqp.solve(
                 self._h, f, a, upper, lower, self._sense.copy(), **self._settings
@@ -151,11 +164,7 @@ class DaqpBackend:
             self._lam = info["lam"] if exitflag > 0 else None
             self.iterations = info["iterations"]
             return self._result(x, exitflag, time.perf_counter() - started)
-        sense = None
-        if working_set is not None:
-            sense = self._guess
-            sense[:] = working_set
-            sense[self._equalities] = _DAQP_EQUALITY
+        sense = None if working_set is None else self._sense_of(working_set)
         model = self._model
         if model is None:
             if not self._setup(f, a, lower, upper, sense):
@@ -165,6 +174,50 @@ class DaqpBackend:
             model.update(f=f, A=a, bupper=upper, blower=lower)
         else:
             model.update(f=f, A=a, bupper=upper, blower=lower, sense=sense)
+        return self._finish(model, f, a, lower, upper, started)
+
+    def prepare(self, f, a, working_set=None) -> bool:
+        """Hand DAQP the next solve's cost, matrix and guess before its bounds are known.
+
+        DAQP forms its side of that problem now (A scaled by the Hessian, its rows normalized)
+        and factorizes the guessed working set; solve_prepared then updates the bounds and
+        solves, to the same bits as solve(f, a, lower, upper, working_set). DAQP reads the
+        bounds in place at this point for equal pairs (equalities): the caller writes those
+        rows' next bounds first (IsMpc: the kinematic ones; the rows the state moves are never
+        equal). False, and nothing done, without a kept workspace (before the first solve,
+        after a failure, or without warm start).
+        """
+        model = self._model
+        if not self._warm_start or model is None:
+            return False
+        if working_set is None:
+            flag = model.update(f=f, A=a)
+        else:
+            flag = model.update(f=f, A=a, sense=self._sense_of(working_set))
+        if flag is not None and flag < 0:
+            return False  # solve() sets the whole problem again
+        self._prepared = (f, a)
+        return True
+
+    def solve_prepared(self, lower, upper) -> QpResult:
+        """Solve the problem given to prepare with these bounds."""
+        started = time.perf_counter()
+        prepared, self._prepared = self._prepared, None
+        if prepared is None:
+            raise RuntimeError("solve_prepared without a successful prepare")
+        model = self._model
+        model.update(bupper=upper, blower=lower)
+        return self._finish(model, prepared[0], prepared[1], lower, upper, started)
+
+    def _sense_of(self, working_set: np.ndarray) -> np.ndarray:
+        """The guess as DAQP's sense (its buffer): the equality rows always active."""
+        sense = self._guess
+        sense[:] = working_set
+        sense[self._equalities] = _DAQP_EQUALITY
+        return sense
+
+    def _finish(self, model, f, a, lower, upper, started: float) -> QpResult:
+        """Solve the updated workspace (retried once from scratch if DAQP fails)."""
         x, _, exitflag, info = model.solve()
         self.iterations = info["iterations"]
         if exitflag <= 0:
@@ -244,6 +297,14 @@ class QpsolversBackend:
     def working_set(self, out: np.ndarray | None = None) -> None:
         """Unknown: the solvers behind qpsolvers report no active set here."""
         return None
+
+    def prepare(self, f, a, working_set=None) -> bool:
+        """Nothing to prepare: every solve starts from scratch (solve takes it all)."""
+        return False
+
+    def solve_prepared(self, lower, upper) -> QpResult:
+        """Never prepared (prepare returns False)."""
+        raise RuntimeError("QpsolversBackend prepares nothing: call solve")
 
     def solve(self, f, a, lower, upper, working_set=None) -> QpResult:
         """Solve through qpsolvers.solve_qp (every solve from scratch: `working_set` unused)."""

@@ -282,7 +282,7 @@ class ClosedLoop:
         # IS-MPC's per-plan data for the candidate window, built as the gait generator node
         # builds them: when the candidate timing comes, while STA works (its own process)
         prepare_started = time.perf_counter()
-        self.gait.prepare(plan)
+        self.gait.prepare(plan, t)
         record["prepare_time_s"] = time.perf_counter() - prepare_started
         candidate_next = plan.next_landing_time_s
         in_ds = plan.is_double_support(t)
