@@ -216,7 +216,12 @@ def test_a_graph_turn_in_place_on_the_ground_truth_is_the_mechanism_on_the_nodes
     result = run_graph(run)
     diagnostics = analyze_bag(result["bag"], config.eta)["diagnostics"]
     assert diagnostics["ismpc_ros: nao_sim_node"]["fell"] == "no"
-    assert diagnostics["ismpc_ros: gait_generator_node"]["qp_failures"] == "0"
+    gait = diagnostics["ismpc_ros: gait_generator_node"]
+    assert gait["qp_failures"] == "0"
+    # the coupled QPs of the turn were prepared when the candidate timing came (IsMpc.prepare
+    # with the cycle's time), not built at the tick: the node meets its tick as the offline
+    # loop does
+    assert int(gait["prepared_ticks"]) > 0
     state_node = diagnostics["ismpc_ros: ground_truth_state_node"]
     assert "yaw-anchored" in state_node["state_source"]
     assert state_node["rejected_states"] == "0"

@@ -136,6 +136,8 @@ class GaitGeneratorNode(ChainNode):
         self.predicted_states = 0
         self.previews_dropped = 0
         self.candidate_cycles = 0  # cycles run on the candidate timing (STA gone)
+        #: cycles whose coupled QP was prepared when the candidate timing came
+        self.prepared_ticks = 0
         self.refused_join = False
         #: the state of t = 0 came: the node knows the walk from its start (a state of a later
         #: cycle that comes before cycle 0 has run is not a restart into a running walk)
@@ -222,7 +224,8 @@ class GaitGeneratorNode(ChainNode):
         while len(self.candidates) > 8:
             del self.candidates[min(self.candidates)]
         try:
-            self.gait.prepare(self.aligned(self.decoder.decode(msg, self.walk.offset_ns)))
+            plan = self.aligned(self.decoder.decode(msg, self.walk.offset_ns))
+            self.gait.prepare(plan, stamp * 1e-9)  # t of cycle(stamp): the same float
         except IsmpcError:
             pass  # the adapted timing of this cycle is what counts, and is checked then
         self.process()
@@ -333,6 +336,7 @@ class GaitGeneratorNode(ChainNode):
         except IsmpcError as exc:
             self.publish_hold(stamp_ns, plan, f"IS-MPC could not be set up ({exc})")
             return
+        self.prepared_ticks += solution.prepared
         if not solution.found:
             self.failures += 1
             self.publish_hold(
@@ -387,6 +391,7 @@ class GaitGeneratorNode(ChainNode):
                     "predicted_states": self.predicted_states,
                     "previews_dropped": self.previews_dropped,
                     "candidate_cycles": self.candidate_cycles,
+                    "prepared_ticks": self.prepared_ticks,
                 },
             )
 
