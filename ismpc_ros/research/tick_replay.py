@@ -4,10 +4,11 @@
 (the QP's data are cold) and a loaded machine's preemptions land in the p99. This benchmark
 captures the ticks of each of the bench's walks (``bench.bench_walks``: forward and turning;
 time, plan and LIP state at every ``IsMpc.solve`` of a closed loop),
-then replays them through fresh ``IsMpc`` objects for several rounds, each plan prepared before
-its tick as the gait generator node does, and keeps per tick the minimum over the rounds of the
-wall time of ``IsMpc.solve``: the work, without the preemptions. It prints per walk the median
-and p99 of those minima and their ratios to the forward walk's.
+then replays them through fresh ``IsMpc`` objects for several rounds, each tick prepared
+(``IsMpc.prepare(plan, t_s)``) before it as the gait generator node does when the candidate
+timing comes, and keeps per tick the minimum over the rounds of the wall time of
+``IsMpc.solve``: the work the state's arrival costs, without the preemptions. It prints per
+walk the median and p99 of those minima and their ratios to the forward walk's.
 
 With ``--state-noise S`` the captured walks are closed on a noisy measurement: each tick's CoM
 position and velocity reach IS-MPC with Gaussian noise of S [m] and S [m/s] (seeded; the ZMP,
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import math
 import time
 from pathlib import Path
@@ -104,20 +106,26 @@ def replay(
 ) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
     """Per module and tick, the minimum over the rounds of IsMpc.solve's wall time [s].
 
-    Each round builds a fresh IsMpc per module; a tick's plan is prepared before it is timed.
+    Each round builds a fresh IsMpc per module; a tick is prepared before it is timed (a
+    baseline whose prepare takes no time prepares the tick's plan only).
     The modules take turns within each tick, in an order that alternates with the tick and
     the round. Also returns each module's ZMP velocities of the first round.
     """
     times = np.full((len(modules), len(ticks)), np.inf)
     answers: list[list[np.ndarray | None]] = [[] for _ in modules]
     clock = time.perf_counter
+    # a baseline older than IsMpc.prepare(plan, t_s) prepares the plan only
+    timed = ["t_s" in inspect.signature(module.IsMpc.prepare).parameters for module in modules]
     for r in range(rounds):
         mpcs = [module.IsMpc(config) for module in modules]
         for k, (t_s, plan, state) in enumerate(ticks):
             order = range(len(modules)) if (k + r) % 2 == 0 else reversed(range(len(modules)))
             for i in order:
                 mpc = mpcs[i]
-                mpc.prepare(plan)
+                if timed[i]:
+                    mpc.prepare(plan, t_s)
+                else:
+                    mpc.prepare(plan)
                 started = clock()
                 solution = mpc.solve(t_s, plan, state)
                 elapsed = clock() - started
@@ -191,8 +199,8 @@ def format_report(report: dict[str, Any]) -> str:
     """The report as a table per robot."""
     lines = [
         f"IS-MPC ticks replayed: {report['ticks']} closed-loop ticks per walk, the minimum of "
-        f"{report['rounds']} rounds per tick (wall time of IsMpc.solve, each plan prepared "
-        "before its tick)"
+        f"{report['rounds']} rounds per tick (wall time of IsMpc.solve, each tick prepared "
+        "before it)"
         + (f"; CoM measured with noise {report['state_noise']:g}" if report["state_noise"] else "")
     ]
     paired = report["baseline"] is not None
