@@ -301,6 +301,18 @@ class IsMpc:
         if all(backend.prepare(cache.f[axis], self._a) for axis, backend in enumerate(backends)):
             self._prepared_tick = (t_s, plan, backends, cache, f_in)
 
+    def _take_prepared(
+        self, t_s: float, plan: FootstepPlan, owner: object
+    ) -> tuple[float, FootstepPlan, object, _PlanCache, int] | None:
+        """The prepared tick if it is this one (t_s, plan, handed to owner), else None.
+
+        Taken or not, it is dropped: a tick's solve uses it at most once.
+        """
+        prepared, self._prepared_tick = self._prepared_tick, None
+        if prepared is None or prepared[0] != t_s or prepared[1] is not plan:
+            return None
+        return prepared if prepared[2] is owner else None
+
     def _kind_of(self, plan: FootstepPlan) -> float | None:
         """common_yaw of the plan, memoized for the last plan object given."""
         kind = self._yaw_kind
@@ -421,21 +433,14 @@ class IsMpc:
     def _solve_axes(self, t_s: float, plan: FootstepPlan, state: np.ndarray) -> MpcSolution:
         cpu = time.thread_time()
         started = time.perf_counter()
-        prepared = self._prepared_tick
-        self._prepared_tick = None
         backends = self._backends
-        if (
-            prepared is not None
-            and prepared[0] == t_s
-            and prepared[1] is plan
-            and prepared[2] is backends
-        ):
+        prepared = self._take_prepared(t_s, plan, backends)
+        if prepared is not None:
             px, py, f_in = self._axes_bounds(t_s, prepared[3], prepared[4], state)
             built = time.perf_counter()
             rx = backends[0].solve_prepared(px.lower, px.upper)
             ry = backends[1].solve_prepared(py.lower, py.upper) if rx.found else rx
         else:
-            prepared = None
             px, py, f_in = self.build(t_s, plan, state)
             built = time.perf_counter()
             rx = backends[0].solve(px.f, px.a, px.lower, px.upper)
@@ -623,20 +628,13 @@ class IsMpc:
         """
         cpu = time.thread_time()
         started = time.perf_counter()
-        prepared = self._prepared_tick
-        if (
-            prepared is not None
-            and prepared[0] == t_s
-            and prepared[1] is plan
-            and prepared[2] is self._coupled
-        ):
-            self._prepared_tick = None
+        prepared = self._take_prepared(t_s, plan, self._coupled)
+        if prepared is not None:
             _, _, structure, cache, f_in = prepared
             problem, f_in = self._coupled_bounds(t_s, cache, f_in, state)
             built = time.perf_counter()
             result = structure.backend.solve_prepared(problem.lower, problem.upper)
         else:
-            prepared = None
             problem, f_in = self.build_coupled(t_s, plan, state)
             structure = self._coupled
             cache = self._cache
