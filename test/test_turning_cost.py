@@ -18,7 +18,7 @@ import pytest
 from factories import ROBOTS, robot_config
 
 from ismpc_ros.core.footsteps import FootstepPlan
-from ismpc_ros.core.gait import turn_in_place_footsteps
+from ismpc_ros.core.gait import turn_in_place_footsteps, twist_footsteps
 from ismpc_ros.core.ismpc import IsMpc, common_yaw
 from ismpc_ros.core.qp_backends import (
     INFINITE_BOUND,
@@ -501,3 +501,36 @@ def test_daqp_solves_a_prepared_problem_as_the_whole_one():
         assert split.iterations == whole.iterations
     other = make_backend("quadprog", h, 4)
     assert not other.prepare(f, a)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("walk", ["quarter turn", "finite straight"])
+def test_the_next_tick_prepared_before_this_one_is_solved_changes_nothing(robot, walk):
+    # a late STA: the candidate timing of t_{k+1} comes (and is prepared) before the adapted
+    # timing of t_k. The tick of t_k is then built in full on a DAQP workspace that took the
+    # next tick's matrix and, on these finite plans, its kinematic rows, equal bounds among
+    # them (a standing footstep entering the horizon): the same bits as without it
+    cfg = robot_config(robot)
+    if walk == "quarter turn":
+        ticks = quarter_turn_ticks(robot)
+    else:
+        loop = ClosedLoop(cfg, footstep_plan=twist_footsteps(cfg, (0.1, 0.0), 0.0, 6))
+        ticks = []
+        solve = loop.mpc.solve
+
+        def record(t, plan, state):
+            ticks.append((t, plan, np.array(state)))
+            return solve(t, plan, state)
+
+        loop.mpc.solve = record
+        for _ in range(int(round(6.0 / cfg.sampling_time_s))):
+            assert "fell" not in loop.step()
+    plain, late = IsMpc(cfg), IsMpc(cfg)
+    for k, (t, plan, state) in enumerate(ticks):
+        expected = plain.solve(t, plan, state)
+        if k + 1 < len(ticks):
+            late.prepare(ticks[k + 1][1], ticks[k + 1][0])
+        got = late.solve(t, plan, state)
+        assert expected.found and got.found and not got.prepared
+        assert np.array_equal(got.zmp_velocities_mps, expected.zmp_velocities_mps), k
+        assert np.array_equal(got.footsteps_in_world, expected.footsteps_in_world), k
