@@ -136,7 +136,7 @@ class GaitGeneratorNode(ChainNode):
         self.predicted_states = 0
         self.previews_dropped = 0
         self.candidate_cycles = 0  # cycles run on the candidate timing (STA gone)
-        #: cycles whose coupled QP was prepared when the candidate timing came
+        #: cycles whose QPs were prepared when their candidate timing came (IsMpc.prepare)
         self.prepared_ticks = 0
         self.refused_join = False
         #: the state of t = 0 came: the node knows the walk from its start (a state of a later

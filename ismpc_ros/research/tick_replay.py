@@ -107,7 +107,7 @@ def replay(
     """Per module and tick, the minimum over the rounds of IsMpc.solve's wall time [s].
 
     Each round builds a fresh IsMpc per module; a tick is prepared before it is timed (a
-    baseline whose prepare takes no time prepares the tick's plan only).
+    baseline whose prepare has no t_s prepares the tick's plan only).
     The modules take turns within each tick, in an order that alternates with the tick and
     the round. Also returns each module's ZMP velocities of the first round.
     """
