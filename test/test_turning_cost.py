@@ -281,7 +281,11 @@ def test_daqp_reports_and_takes_working_sets():
 def solved_ticks(robot: str, command, seconds: float = 3.0) -> list:
     """(t, plan, state) exactly as a closed loop's IS-MPC was given them (plan objects kept)."""
     cfg = robot_config(robot)
-    loop = ClosedLoop(cfg, command[0], yaw_rate_rad_s=command[1])
+    return recorded_ticks(ClosedLoop(cfg, command[0], yaw_rate_rad_s=command[1]), seconds)
+
+
+def recorded_ticks(loop: ClosedLoop, seconds: float) -> list:
+    """(t, plan, state) as this closed loop's IS-MPC is given them, over `seconds` of walk."""
     given = []
     solve = loop.mpc.solve
 
@@ -290,7 +294,7 @@ def solved_ticks(robot: str, command, seconds: float = 3.0) -> list:
         return solve(t, plan, state)
 
     loop.mpc.solve = record
-    for _ in range(int(round(seconds / cfg.sampling_time_s))):
+    for _ in range(int(round(seconds / loop.config.sampling_time_s))):
         assert "fell" not in loop.step()
     return given
 
@@ -372,17 +376,7 @@ def quarter_turn_ticks(robot: str) -> list:
     """(t, plan, state) as the closed loop's IS-MPC got them, turning 90 degrees in place."""
     cfg = robot_config(robot)
     loop = ClosedLoop(cfg, footstep_plan=turn_in_place_footsteps(cfg, math.pi / 2))
-    given = []
-    solve = loop.mpc.solve
-
-    def record(t, plan, state):
-        given.append((t, plan, np.array(state)))
-        return solve(t, plan, state)
-
-    loop.mpc.solve = record
-    for _ in range(int(round(4.0 / cfg.sampling_time_s))):
-        assert "fell" not in loop.step()
-    return given
+    return recorded_ticks(loop, 4.0)
 
 
 def prepared_walk_ticks(robot: str, walk: str) -> list:
@@ -515,16 +509,7 @@ def test_the_next_tick_prepared_before_this_one_is_solved_changes_nothing(robot,
         ticks = quarter_turn_ticks(robot)
     else:
         loop = ClosedLoop(cfg, footstep_plan=twist_footsteps(cfg, (0.1, 0.0), 0.0, 6))
-        ticks = []
-        solve = loop.mpc.solve
-
-        def record(t, plan, state):
-            ticks.append((t, plan, np.array(state)))
-            return solve(t, plan, state)
-
-        loop.mpc.solve = record
-        for _ in range(int(round(6.0 / cfg.sampling_time_s))):
-            assert "fell" not in loop.step()
+        ticks = recorded_ticks(loop, 6.0)
     plain, late = IsMpc(cfg), IsMpc(cfg)
     for k, (t, plan, state) in enumerate(ticks):
         expected = plain.solve(t, plan, state)
