@@ -251,13 +251,22 @@ def test_the_shifted_working_set_saves_iterations_and_nothing_else(robot):
     assert with_guess < 0.7 * without, (with_guess, without)
 
 
-def test_daqp_reports_and_takes_working_sets():
-    # min (x0 - 2)^2 + (x1 + 3)^2 + x2^2 s.t. x0 + x1 + x2 = 0, x0 <= 1, x1 >= -1, |x2| <= 5
+def small_qp() -> tuple[np.ndarray, ...]:
+    """Hessian diagonal, f, A, lower, upper of a QP whose solution is known (row 0 an equality).
+
+    min (x0 - 2)^2 + (x1 + 3)^2 + x2^2 s.t. x0 + x1 + x2 = 0, x0 <= 1, x1 >= -1, |x2| <= 5:
+    x = (1, -1, 0).
+    """
     h = np.array([2.0, 2.0, 2.0])
     f = np.array([-4.0, 6.0, 0.0])
     a = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     lower = np.array([0.0, -INFINITE_BOUND, -1.0, -5.0])
     upper = np.array([0.0, 1.0, INFINITE_BOUND, 5.0])
+    return h, f, a, lower, upper
+
+
+def test_daqp_reports_and_takes_working_sets():
+    h, f, a, lower, upper = small_qp()
     backend = DaqpBackend(h, 4, num_equalities=1)
     reference = backend.solve(f, a, lower, upper)
     np.testing.assert_allclose(reference.x, [1.0, -1.0, 0.0], atol=1e-12)
@@ -465,11 +474,7 @@ def test_a_prepared_tick_not_met_is_dropped_and_the_tick_solved_in_full(robot, w
 def test_daqp_solves_a_prepared_problem_as_the_whole_one():
     # the same QP through solve and through prepare + solve_prepared: the same bits; nothing
     # to prepare before DAQP has a workspace, nor for backends without one
-    h = np.array([2.0, 2.0, 2.0])
-    f = np.array([-4.0, 6.0, 0.0])
-    a = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    lower = np.array([0.0, -INFINITE_BOUND, -1.0, -5.0])
-    upper = np.array([0.0, 1.0, INFINITE_BOUND, 5.0])
+    h, f, a, lower, upper = small_qp()
     whole, split = DaqpBackend(h, 4, num_equalities=1), DaqpBackend(h, 4, num_equalities=1)
     assert not split.prepare(f, a)  # no workspace yet
     with pytest.raises(RuntimeError):
