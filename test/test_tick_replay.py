@@ -12,6 +12,7 @@ import pytest
 
 from ismpc_ros.core import ismpc
 from ismpc_ros.research import tick_replay
+from ismpc_ros.research.bench import bench_walks
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +36,7 @@ def test_a_baseline_of_the_same_code_gives_the_same_solutions(report):
 
 def test_the_captured_turning_ticks_solve_the_coupled_qp():
     config = tick_replay.load_robot("nao")
-    velocity, omega = tick_replay.walks(config)["circle r = 1 m"]
+    velocity, omega = bench_walks(config)["circle r = 1 m"]
     ticks, answers = tick_replay.capture(config, velocity, omega, 30)
     assert len(ticks) == len(answers) == 30
     assert all(answer is not None for answer in answers)
@@ -52,7 +53,7 @@ def test_the_report_prints_a_row_per_walk(report):
 
 def test_a_noisy_measurement_reaches_is_mpc_and_the_replay_still_matches():
     config = tick_replay.load_robot("nao")
-    velocity, omega = tick_replay.walks(config)["turn in place"]
+    velocity, omega = bench_walks(config)["turn in place"]
     clean, _ = tick_replay.capture(config, velocity, omega, 30)
     noisy, answers = tick_replay.capture(config, velocity, omega, 30, state_noise=1e-3)
     # the CoM position and velocity IS-MPC saw are noisy from the first tick

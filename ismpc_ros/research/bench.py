@@ -68,9 +68,8 @@ def bench_ismpc(
     Wall times, and the thread's CPU time of build and solve together ("cpu"): on a loaded
     machine the wall p99 measures the preemption, the CPU p99 the work. The tick is what the
     state's arrival costs; the plan's data, and the tick's QPs up to the state, are prepared
-    before it ("prepare", as the gait generator node does when the
-    candidate timing comes, while STA works): "with_prepare" is the sum, what one thread doing
-    both in turn would pay.
+    before it ("prepare", as the gait generator node does when the candidate timing comes,
+    while STA works): "with_prepare" is the sum, what one thread doing both in turn would pay.
     """
 
     def new_loop() -> ClosedLoop:

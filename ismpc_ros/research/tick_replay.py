@@ -49,10 +49,6 @@ from .bench import bench_walks
 Tick = tuple[float, FootstepPlan, np.ndarray]
 
 
-#: the bench's walks: name -> (velocity or None, yaw rate)
-walks = bench_walks
-
-
 def capture(
     config: RobotConfig,
     velocity_mps: tuple[float, float] | None,
@@ -157,7 +153,7 @@ def run(
     for robot in robots:
         config = load_robot(robot)
         rows = {}
-        for name, (velocity, omega) in walks(config).items():
+        for name, (velocity, omega) in bench_walks(config).items():
             ticks, captured = capture(config, velocity, omega, num_ticks, state_noise)
             times, answers = replay(config, ticks, rounds, modules)
             us = times * 1e6
